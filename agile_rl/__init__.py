@@ -1,0 +1,8 @@
+"""agile_rl: learning agile flight through a swinging gate, with TorchRL on MuJoCo."""
+
+import os
+
+# dm_control picks its OpenGL back end at import. Without a display, GLFW
+# cannot start; EGL renders headless. Users may set MUJOCO_GL themselves.
+if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
+  os.environ["MUJOCO_GL"] = "egl"

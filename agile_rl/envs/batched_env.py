@@ -1,0 +1,232 @@
+"""TorchRL env stepping many swinging-gate simulations at once on `mujoco.batch`.
+
+The model is the one `SwingingGateTask` compiles (same MJCF, same sensors);
+start states come from the task's `draw_start_state` with one random state per
+simulation, and termination from `termination.crash_mask`: one definition of
+the task, stepped on MuJoCo's C thread pool instead of a Python loop.
+"""
+
+import os
+
+import mujoco
+import mujoco.batch
+import numpy as np
+import torch
+from dm_control import mjcf
+from tensordict import TensorDict
+from torchrl.envs import EnvBase
+
+from agile_rl.envs import termination
+from agile_rl.envs.initial_state import draw_start_state
+from agile_rl.envs.raw_keys import (CONTACT_SENSOR, RAW_KEYS, UNITS,
+                                    make_specs, rotor_thrusts)
+from agile_rl.envs.task import SwingingGateTask
+
+_VEL = mujoco.mjtStage.mjSTAGE_VEL
+_NONE = mujoco.mjtStage.mjSTAGE_NONE
+# Warnings that mean MuJoCo found the state non-finite or huge and reset it.
+_DIVERGENCE_WARNINGS = [int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS,
+                        mujoco.mjtWarning.mjWARN_BADQVEL,
+                        mujoco.mjtWarning.mjWARN_BADQACC)]
+_LEVEL_QUATERNION = np.array([1.0, 0.0, 0.0, 0.0])
+
+
+def check_positive_int(name, value):
+  if isinstance(value, bool) or not isinstance(value, (int, np.integer)) \
+      or value <= 0:
+    raise ValueError(f"{name}={value!r}; allowed values: integers >= 1")
+  return int(value)
+
+
+class BatchedGateEnv(EnvBase):
+  """`num_envs` swinging-gate simulations as one TorchRL env, batch size [num_envs].
+
+  Args:
+    num_envs: number of simulations (>= 1).
+    ranges: start ranges, "train" or "test".
+    training: the two-stage start scheme (each simulation keeps its gate angle
+      across resets) if True; both redrawn each episode if False.
+    nthread: threads of MuJoCo's pool (>= 1); None: all CPUs.
+    seed: seed of the simulations' start states; None: fresh entropy.
+    dtype: dtype of the raw keys and the action (the physics runs in float64).
+    **task_kwargs: `physics_timestep`, `integrator` of `SwingingGateTask`.
+
+  Keys as `ComposerGateEnv`'s. Partial resets follow ``"_reset"``. A
+  simulation that diverges (MuJoCo flags a bad position, velocity or
+  acceleration, or a reading turns non-finite) is reset to a finite state and
+  reported as terminated (a crash) in that step; the others go on.
+  """
+
+  raw_key_units = UNITS
+
+  def __init__(self, num_envs, *, ranges="train", training=True, nthread=None,
+               seed=None, dtype=torch.float32, device="cpu", **task_kwargs):
+    num_envs = check_positive_int("num_envs", num_envs)
+    if nthread is not None:
+      nthread = check_positive_int("nthread", nthread)
+    task = SwingingGateTask(ranges=ranges, training=training, **task_kwargs)
+    super().__init__(device=device, batch_size=torch.Size([num_envs]))
+    self._dtype = dtype
+    (self.observation_spec, self.action_spec, self.reward_spec,
+     self.done_spec) = make_specs(self.batch_size, dtype)
+
+    self.task = task
+    # The physics owns the compiled model; keep it alive with the batch.
+    self._physics = mjcf.Physics.from_mjcf_model(task.root_entity.mjcf_model)
+    model = self._physics.model.ptr
+    self._batch = mujoco.batch.Batch(model, num_envs,
+                                     nthread=nthread or os.cpu_count() or 1)
+    self._n_substeps = task.physics_steps_per_control_step
+    drone = self._physics.bind(task.drone_joint)
+    hinge = self._physics.bind(task.gate.hinge)
+    self._drone_qpos = int(drone.qposadr)
+    self._hinge_qpos = int(hinge.qposadr)
+    self._sensor_columns = {
+        key: slice(model.sensor(name).adr[0], model.sensor(name).adr[0] + size)
+        for key, (name, size, _) in RAW_KEYS.items()}
+    self._contact_column = int(model.sensor(CONTACT_SENSOR).adr[0])
+
+    self._qpos = self._batch.bind("qpos")
+    self._qvel = self._batch.bind("qvel")
+    self._ctrl = self._batch.bind("ctrl")
+    self._sensordata = self._batch.bind("sensordata")
+    self._step_count = np.zeros(num_envs, dtype=np.int64)
+    self._kept_gate_angle = np.full(num_envs, np.nan)
+    self._warning_count = self._divergence_warnings()
+    self._set_seed(seed)
+
+  # --- properties ----------------------------------------------------------
+
+  @property
+  def num_envs(self):
+    return self.batch_size[0]
+
+  @property
+  def batch(self):
+    """The underlying `mujoco.batch.Batch`."""
+    return self._batch
+
+  @property
+  def model(self):
+    """The compiled `mujoco.MjModel` (the composer task's)."""
+    return self._physics.model.ptr
+
+  @property
+  def nthread(self):
+    return self._batch.nthread
+
+  @property
+  def step_count(self):
+    """Control steps since each simulation's last reset, (num_envs,)."""
+    return self._step_count.copy()
+
+  # --- seeding and start states -----------------------------------------------
+
+  def _set_seed(self, seed):
+    # One RandomState per simulation: simulation i of a batch seeded s draws
+    # exactly what a composer env seeded simulation_seeds[i] draws.
+    self.simulation_seeds = np.random.SeedSequence(seed).generate_state(
+        self.num_envs)
+    self._random_states = [np.random.RandomState(int(s))
+                           for s in self.simulation_seeds]
+    self._kept_gate_angle[:] = np.nan
+
+  def _draw_start_states(self, ids):
+    positions = np.empty((len(ids), 3))
+    angles = np.empty(len(ids))
+    keep = self.task.training
+    for j, i in enumerate(ids):
+      kept = self._kept_gate_angle[i]
+      positions[j], angles[j] = draw_start_state(
+          self._random_states[i], self.task.ranges,
+          kept if keep and not np.isnan(kept) else None)
+    if keep:
+      self._kept_gate_angle[ids] = angles
+    return positions, angles
+
+  def set_start_states(self, ids, drone_positions, gate_angles):
+    """Puts simulations `ids` at rest: the drone level at `drone_positions`
+    [m, world, (len(ids), 3)], the gate at hinge angles `gate_angles` [rad]."""
+    ids = np.asarray(ids, dtype=np.int64)
+    self._batch.reset(ids, stage=_NONE)
+    d = self._drone_qpos
+    self._qpos[ids, d:d + 3] = drone_positions
+    self._qpos[ids, d + 3:d + 7] = _LEVEL_QUATERNION
+    self._qpos[ids, self._hinge_qpos] = gate_angles
+    self._batch.forward(ids)
+    self._step_count[ids] = 0
+    self._warning_count[ids] = self._divergence_warnings()[ids]
+
+  # --- TorchRL -----------------------------------------------------------------
+
+  def _reset(self, tensordict=None, **kwargs):
+    reset = None if tensordict is None else tensordict.get("_reset", None)
+    if reset is None:
+      ids = np.arange(self.num_envs)
+    else:
+      ids = np.flatnonzero(reset.reshape(self.num_envs).cpu().numpy())
+    if len(ids):
+      self.set_start_states(ids, *self._draw_start_states(ids))
+    false = torch.zeros((self.num_envs, 1), dtype=torch.bool,
+                        device=self.device)
+    return self._output(false, false)
+
+  def _step(self, tensordict):
+    self._ctrl[:] = rotor_thrusts(tensordict.get("action"), self.batch_size)
+    diverged = np.zeros(self.num_envs, dtype=bool)
+    try:
+      self._batch.step(nstep=self._n_substeps, stage=_VEL)
+    except mujoco.batch.SimulationError as error:
+      # MuJoCo raised in these simulations; they kept their previous state.
+      diverged[error.ids] = True
+    self._step_count += 1
+
+    diverged |= self._newly_diverged()
+    if diverged.any():
+      # A finite state (the model's default) until the caller's reset draws a
+      # start state; drawing one here would shift the simulation's seed stream.
+      ids = np.flatnonzero(diverged)
+      self._batch.reset(ids)
+      self._warning_count[ids] = self._divergence_warnings()[ids]
+
+    s = self._sensordata
+    col = self._sensor_columns
+    crashed = termination.crash_mask(
+        s[:, col["drone", "position"]], s[:, col["drone", "quaternion"]],
+        s[:, col["gate", "position"]], s[:, self._contact_column])
+    terminated = crashed | diverged
+    truncated = ~terminated & (self._step_count
+                               >= termination.MAX_EPISODE_STEPS)
+    out = self._output(
+        torch.from_numpy(terminated[:, None]).to(self.device),
+        torch.from_numpy(truncated[:, None]).to(self.device))
+    out.set("reward", torch.zeros((self.num_envs, 1), dtype=self._dtype,
+                                  device=self.device))
+    return out
+
+  def _divergence_warnings(self):
+    return self._batch.warning[:, _DIVERGENCE_WARNINGS, 1].sum(axis=1)
+
+  def _newly_diverged(self):
+    count = self._divergence_warnings()
+    diverged = count > self._warning_count
+    self._warning_count = count
+    diverged |= ~np.isfinite(self._sensordata).all(axis=1)
+    diverged |= ~np.isfinite(self._qpos).all(axis=1)
+    diverged |= ~np.isfinite(self._qvel).all(axis=1)
+    return diverged
+
+  def _output(self, terminated, truncated):
+    readings = torch.from_numpy(np.array(self._sensordata)).to(
+        device=self.device, dtype=self._dtype)
+    td = TensorDict({}, batch_size=self.batch_size, device=self.device)
+    for key, columns in self._sensor_columns.items():
+      td.set(key, readings[:, columns])
+    td.set("terminated", terminated)
+    td.set("truncated", truncated)
+    td.set("done", terminated | truncated)
+    return td
+
+  def gate_contacts(self):
+    """Number of drone-gate contacts in each simulation's current state."""
+    return self._sensordata[:, self._contact_column].astype(np.int64)
