@@ -1,0 +1,249 @@
+"""TorchRL behaviour of the envs: specs, partial resets, seeding, start ranges, faults."""
+
+import numpy as np
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.envs import ParallelEnv
+from torchrl.envs.utils import check_env_specs
+
+from agile_rl.envs import (RANGES, BatchedGateEnv, ComposerGateEnv,
+                           make_base_env, make_composer_env)
+from agile_rl.envs.crazyflie import HOVER_ROTOR_THRUST, MAX_ROTOR_THRUST
+from agile_rl.envs.initial_state import DRONE_NOMINAL_POSITION
+
+from conftest import STATE_KEYS, action_td, fly
+
+HOVER = np.full(4, HOVER_ROTOR_THRUST)
+
+
+def test_check_env_specs_composer():
+  env = ComposerGateEnv(seed=0)
+  check_env_specs(env)
+  env.close()
+
+
+def test_check_env_specs_batched():
+  env = BatchedGateEnv(16, seed=0)
+  check_env_specs(env)
+  env.close()
+
+
+def test_check_env_specs_parallel_two_workers():
+  env = make_base_env(8, num_workers=2, seed=0)
+  assert isinstance(env, ParallelEnv)
+  assert tuple(env.batch_size) == (2, 4)
+  check_env_specs(env)
+  # distinct seeds per worker: the workers start their drones elsewhere
+  td = env.reset()
+  positions = td["drone", "position"]
+  assert not torch.equal(positions[0], positions[1])
+  # and per simulation inside a worker
+  assert len({tuple(p.tolist()) for p in positions.reshape(-1, 3)}) == 8
+  env.close()
+
+
+def test_one_worker_is_the_batched_env_itself():
+  env = make_base_env(8, seed=0)
+  assert isinstance(env, BatchedGateEnv) and tuple(env.batch_size) == (8,)
+  env.close()
+
+
+def test_action_is_clipped_to_the_rotor_limits():
+  env = BatchedGateEnv(2, seed=0, dtype=torch.float64)
+  env.reset()
+  env.step(action_td(env, [[-1.0, 0.5, 0.1, 0.2], [0.0, 0.0, 0.0, 0.0]]))
+  np.testing.assert_allclose(env.batch.bind("ctrl"),
+                             [[0.0, MAX_ROTOR_THRUST, 0.1, MAX_ROTOR_THRUST],
+                              [0.0, 0.0, 0.0, 0.0]])
+
+
+def test_partial_reset_leaves_other_simulations_untouched():
+  env = BatchedGateEnv(4, seed=3, dtype=torch.float64)
+  reference = BatchedGateEnv(4, seed=3, dtype=torch.float64)
+  env.reset(), reference.reset()
+  fly(env, [HOVER * 1.01] * 30), fly(reference, [HOVER * 1.01] * 30)
+  before = env.batch.bind("qpos").copy()
+  reset = torch.tensor([[False], [True], [False], [False]])
+  td = env.reset(_reset_td(env, reset))
+  after = env.batch.bind("qpos")
+  untouched = [0, 2, 3]
+  np.testing.assert_array_equal(after[untouched], before[untouched])
+  assert not np.array_equal(after[1], before[1])
+  np.testing.assert_array_equal(env.step_count, [30, 0, 30, 30])
+  # the reset simulation starts at rest, level, inside the training ranges
+  assert td["drone", "linear_velocity"][1].abs().max() == 0
+  torch.testing.assert_close(td["drone", "quaternion"][1],
+                             torch.tensor([1.0, 0, 0, 0], dtype=torch.float64))
+  # and the untouched ones go on exactly as in a batch that was never reset
+  out, out_ref = fly(env, [HOVER] * 20), fly(reference, [HOVER] * 20)
+  for key in STATE_KEYS:
+    torch.testing.assert_close(out[-1][key][untouched],
+                               out_ref[-1][key][untouched], rtol=0, atol=0)
+
+
+def _reset_td(env, reset):
+  return TensorDict({"_reset": reset}, batch_size=env.batch_size)
+
+
+@pytest.mark.parametrize("name", ["train", "test"])
+def test_start_states_cover_the_preset_ranges(name):
+  ranges = RANGES[name]
+  env = BatchedGateEnv(2000, seed=1, ranges=name, training=False,
+                       dtype=torch.float64)
+  td = env.reset()
+  offset = td["drone", "position"].numpy() - DRONE_NOMINAL_POSITION
+  angle = td["gate", "angle"].numpy()[:, 0]
+  for column, (low, high) in enumerate(
+      [ranges.drone_x, ranges.drone_y, ranges.drone_z]):
+    assert offset[:, column].min() >= low and offset[:, column].max() <= high
+    # uniform: the sample spans (nearly) the whole range
+    assert offset[:, column].min() < low + 0.02 * (high - low)
+    assert offset[:, column].max() > high - 0.02 * (high - low)
+  assert angle.min() >= -np.pi / 2 and angle.max() <= np.pi / 2
+  assert angle.min() < -1.5 and angle.max() > 1.5
+  assert abs(angle.mean()) < 0.1
+  # gate released from rest
+  assert td["gate", "linear_velocity"].abs().max() == 0
+
+
+def test_two_stage_scheme_keeps_gate_angles_in_training_only():
+  training = BatchedGateEnv(64, seed=5, training=True)
+  evaluation = BatchedGateEnv(64, seed=5, training=False)
+  first_t, first_e = training.reset(), evaluation.reset()
+  second_t, second_e = training.reset(), evaluation.reset()
+  torch.testing.assert_close(first_t["gate", "angle"],
+                             second_t["gate", "angle"])
+  assert not torch.equal(first_t["drone", "position"],
+                         second_t["drone", "position"])
+  assert (first_e["gate", "angle"] != second_e["gate", "angle"]).all()
+  assert not torch.equal(first_e["drone", "position"],
+                         second_e["drone", "position"])
+  # a new seed starts a new run: new gate angles
+  training.set_seed(6)
+  assert (training.reset()["gate", "angle"] != first_t["gate", "angle"]).all()
+  # and the same seed reproduces the run
+  training.set_seed(5)
+  torch.testing.assert_close(training.reset()["gate", "angle"],
+                             first_t["gate", "angle"])
+
+
+def test_composer_two_stage_scheme():
+  env = make_composer_env(seed=2, training=True)
+  angles = [env.reset().observation["gate/angle"][0] for _ in range(3)]
+  assert angles[0] == angles[1] == angles[2]
+  env = make_composer_env(seed=2, training=False)
+  angles = [env.reset().observation["gate/angle"][0] for _ in range(3)]
+  assert len(set(angles)) == 3
+
+
+def test_truncation_at_700_steps():
+  env = BatchedGateEnv(2, seed=0)
+  env.reset()
+  env.set_start_states([0, 1], np.array([[-2.0, 0.0, 3.0], [-2.0, 1.0, 2.0]]),
+                       [0.0, 0.0])
+  out = fly(env, [HOVER] * 700, stop_when_done=False)
+  assert not any(td["done"].any() for td in out[:-1])
+  assert out[-1]["truncated"].all() and not out[-1]["terminated"].any()
+  assert out[-1]["done"].all()
+
+
+@pytest.mark.parametrize("start, thrust, why", [
+    ([0.0, 0.0, 0.5], np.zeros(4), "altitude below 0.2 m"),
+    ([-2.0, 0.0, 3.0], [0.0, 0.0, 0.02, 0.02], "flipped"),
+])
+def test_crash_terminates(start, thrust, why):
+  env = BatchedGateEnv(1, seed=0, dtype=torch.float64)
+  env.reset()
+  env.set_start_states([0], np.array([start]), [0.0])
+  out = fly(env, [np.asarray(thrust)] * 200)
+  assert out[-1]["terminated"].all() and not out[-1]["truncated"].any(), why
+  assert len(out) < 200
+  position = out[-1]["drone", "position"][0]
+  if why.startswith("altitude"):
+    assert position[2] < 0.2 and len(out) > 1
+  else:
+    w, x, y, _ = out[-1]["drone", "quaternion"][0].tolist()
+    assert 1 - 2 * (x * x + y * y) < 0  # body z below the horizon
+    previous = out[-2]["drone", "quaternion"][0].tolist()
+    assert 1 - 2 * (previous[1] ** 2 + previous[2] ** 2) >= 0
+
+
+def test_diverging_simulation_is_reset_and_reported_as_a_crash():
+  env = BatchedGateEnv(4, seed=0, dtype=torch.float64)
+  reference = BatchedGateEnv(4, seed=0, dtype=torch.float64)
+  env.reset(), reference.reset()
+  fly(env, [HOVER] * 10), fly(reference, [HOVER] * 10)
+  env.batch.bind("qvel")[2, 0] = np.nan  # inject a non-finite state
+  td = env.step(action_td(env, HOVER))["next"]
+  td_ref = reference.step(action_td(reference, HOVER))["next"]
+  np.testing.assert_array_equal(td["terminated"][:, 0].numpy(),
+                                [False, False, True, False])
+  assert not td["truncated"].any()
+  for key in STATE_KEYS:
+    assert torch.isfinite(td[key]).all()
+    torch.testing.assert_close(td[key][[0, 1, 3]], td_ref[key][[0, 1, 3]],
+                               rtol=0, atol=0)
+  # the batch goes on: reset the crashed one, keep flying all four
+  env.reset(_reset_td(env, td["done"]))
+  out = fly(env, [HOVER] * 5)
+  assert len(out) == 5 and not out[-1]["done"].any()
+  assert np.isfinite(env.batch.bind("qpos")).all()
+
+
+# --- bad input ---------------------------------------------------------------
+
+@pytest.mark.parametrize("num_envs", [0, -4, 2.5, "8", True])
+def test_bad_num_envs(num_envs):
+  with pytest.raises(ValueError, match="num_envs.*allowed values"):
+    make_base_env(num_envs)
+  with pytest.raises(ValueError, match="num_envs.*allowed values"):
+    BatchedGateEnv(num_envs)
+
+
+def test_num_envs_not_divisible_by_workers():
+  with pytest.raises(ValueError, match="num_envs=10.*num_workers=4.*multiples of 4"):
+    make_base_env(10, num_workers=4)
+  with pytest.raises(ValueError, match="num_workers.*allowed values"):
+    make_base_env(8, num_workers=0)
+
+
+def test_unknown_preset():
+  for make in (lambda: make_base_env(8, ranges="wide"),
+               lambda: make_base_env(8, num_workers=2, ranges="wide"),
+               lambda: make_composer_env(ranges="wide"),
+               lambda: BatchedGateEnv(4, ranges="wide")):
+    with pytest.raises(ValueError, match="ranges='wide'.*'train', 'test'"):
+      make()
+
+
+@pytest.mark.parametrize("action, match", [
+    (np.full((2, 5), HOVER_ROTOR_THRUST), r"action has shape \(2, 5\).*\(2, 4\)"),
+    (np.full((2, 3), HOVER_ROTOR_THRUST), r"action has shape \(2, 3\).*\(2, 4\)"),
+    (np.array([[np.nan, 0, 0, 0], [0, 0, 0, 0]]), "non-finite"),
+    (np.array([[np.inf, 0, 0, 0], [0, 0, 0, 0]]), "non-finite"),
+])
+def test_bad_action_is_refused_before_stepping(action, match):
+  env = BatchedGateEnv(2, seed=0, dtype=torch.float64)
+  env.reset()
+  before = env.batch.bind("qpos").copy(), env.step_count
+  with pytest.raises(ValueError, match=match):
+    env.step(TensorDict({"action": torch.as_tensor(action)}, batch_size=[2]))
+  np.testing.assert_array_equal(env.batch.bind("qpos"), before[0])
+  np.testing.assert_array_equal(env.step_count, before[1])
+
+
+def test_bad_action_composer():
+  env = ComposerGateEnv(seed=0, dtype=torch.float64)
+  env.reset()
+  qpos = env.physics.data.qpos.copy()
+  with pytest.raises(ValueError, match="non-finite"):
+    env.step(TensorDict({"action": torch.tensor([np.nan, 0, 0, 0])}, []))
+  np.testing.assert_array_equal(env.physics.data.qpos, qpos)
+
+
+def test_bad_nthread_and_integrator():
+  with pytest.raises(ValueError, match="nthread.*allowed values"):
+    BatchedGateEnv(4, nthread=0)
+  with pytest.raises(ValueError, match="integrator='leapfrog'.*'euler'"):
+    BatchedGateEnv(4, integrator="leapfrog")
