@@ -1,7 +1,7 @@
 """Start states of an episode: the range presets of SPEC section 2 and their sampler.
 
 Both the composer task and `BatchedGateEnv` draw start states with
-`draw_start_state`, from one `numpy.random.RandomState` per simulation, so a
+`draw_start_states`, from one `numpy.random.RandomState` per simulation, so a
 simulation seeded s starts every episode where a composer environment seeded s
 starts it.
 """
@@ -60,22 +60,34 @@ def start_ranges(ranges):
   return RANGES[ranges]
 
 
-def draw_start_state(random_state, ranges, gate_angle=None):
-  """Draws one episode's start state.
+def draw_start_states(random_states, ranges, kept_gate_angles=None):
+  """Draws one episode's start state for each of several simulations.
 
   Args:
-    random_state: the simulation's `numpy.random.RandomState`.
+    random_states: one `numpy.random.RandomState` per simulation.
     ranges: a `StartRanges`.
-    gate_angle: the simulation's kept gate angle [rad] in the two-stage training
-      scheme, or None to draw a new one (the first episode, and every episode
-      in evaluation).
+    kept_gate_angles: per simulation, its kept gate angle [rad] in the
+      two-stage training scheme, or NaN to draw a new one (the first episode,
+      and every episode in evaluation); None: draw all.
 
   Returns:
-    (drone_position, gate_angle): world-frame drone position [m], shape (3,),
-    and the initial hinge angle [rad]. The gate angle is drawn before the
-    drone's position, so a kept angle only skips that first draw.
+    (drone_positions, gate_angles): world-frame drone positions [m], (n, 3),
+    and initial hinge angles [rad], (n,). Each simulation draws from its own
+    random state, gate angle first (unless kept), then x, y, z offsets, so its
+    starts do not depend on the other simulations of its batch.
   """
-  if gate_angle is None:
-    gate_angle = random_state.uniform(*ranges.gate_angle)
-  offset = random_state.uniform(ranges.drone_low, ranges.drone_high)
-  return DRONE_NOMINAL_POSITION + offset, float(gate_angle)
+  n = len(random_states)
+  kept = (np.full(n, np.nan) if kept_gate_angles is None
+          else np.asarray(kept_gate_angles, dtype=float))
+  draw_angle = np.isnan(kept)
+  unit = np.empty((n, 4))
+  # The loop only draws raw uniforms; the maps to the ranges are vectorised.
+  for i, random_state in enumerate(random_states):
+    if draw_angle[i]:
+      unit[i] = random_state.random_sample(4)
+    else:
+      unit[i, 1:] = random_state.random_sample(3)
+  low, high = ranges.gate_angle
+  angles = np.where(draw_angle, low + (high - low) * unit[:, 0], kept)
+  offsets = ranges.drone_low + (ranges.drone_high - ranges.drone_low) * unit[:, 1:]
+  return DRONE_NOMINAL_POSITION + offsets, angles

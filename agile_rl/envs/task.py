@@ -12,7 +12,7 @@ from agile_rl.envs import termination
 from agile_rl.envs.arena import FlightArena
 from agile_rl.envs.crazyflie import Crazyflie
 from agile_rl.envs.initial_state import (DRONE_NOMINAL_POSITION,
-                                         TARGET_POSITION, draw_start_state,
+                                         TARGET_POSITION, draw_start_states,
                                          start_ranges)
 from agile_rl.envs.swinging_gate import HINGE_POSITION, SwingingGate
 
@@ -56,6 +56,7 @@ class SwingingGateTask(composer.Task):
     self._training = bool(training)
     self._kept_gate_angle = None
     self._step_count = 0
+    self._crashed = False
 
     self._arena = FlightArena()
     self._drone = Crazyflie()
@@ -75,6 +76,9 @@ class SwingingGateTask(composer.Task):
     root.compiler.boundinertia = 0
     # Contacts only ever end an episode, so no-slip refinement buys nothing.
     root.option.noslip_iterations = 0
+    # MuJoCo's default arena is ~13 MB per MjData; this 7-dof scene with a few
+    # contacts needs a few KB, and a batch keeps one MjData per simulation.
+    root.size.memory = "256K"
     # "found": the number of drone-gate contacts (bar or any ring segment).
     self._contact_sensor = root.sensor.add(
         "contact", name="drone_gate_contact", body1=self._drone.body,
@@ -134,11 +138,11 @@ class SwingingGateTask(composer.Task):
 
   def initialize_episode(self, physics, random_state):
     kept = self._kept_gate_angle if self._training else None
-    drone_position, gate_angle = draw_start_state(random_state, self._ranges,
-                                                  kept)
+    drone_positions, gate_angles = draw_start_states(
+        [random_state], self._ranges, None if kept is None else [kept])
     if self._training:
-      self._kept_gate_angle = gate_angle
-    self.set_start_state(physics, drone_position, gate_angle)
+      self._kept_gate_angle = float(gate_angles[0])
+    self.set_start_state(physics, drone_positions[0], gate_angles[0])
 
   def set_start_state(self, physics, drone_position, gate_angle):
     """Puts the drone level at `drone_position` [m, world], at rest, and the
@@ -151,6 +155,7 @@ class SwingingGateTask(composer.Task):
     hinge.qpos = gate_angle
     hinge.qvel = 0.0
     self._step_count = 0
+    self._crashed = False
 
   def reset_kept_gate_angle(self):
     """Forgets the kept gate angle: the next episode draws a new one."""
@@ -158,6 +163,8 @@ class SwingingGateTask(composer.Task):
 
   def after_step(self, physics, random_state):
     self._step_count += 1
+    # Evaluated once here; termination and discount both read it.
+    self._crashed = self.crashed(physics)
 
   def crashed(self, physics):
     """Whether SPEC section 3's early-termination conditions hold now."""
@@ -168,12 +175,12 @@ class SwingingGateTask(composer.Task):
         physics.bind(self._contact_sensor).sensordata[0]))
 
   def should_terminate_episode(self, physics):
-    return (self.crashed(physics)
+    return (self._crashed
             or self._step_count >= termination.MAX_EPISODE_STEPS)
 
   def get_discount(self, physics):
     # 0 marks a crash (terminated); 1 at the step limit marks a truncation.
-    return 0.0 if self.crashed(physics) else 1.0
+    return 0.0 if self._crashed else 1.0
 
   def get_reward(self, physics):
     return 0.0
@@ -189,9 +196,11 @@ def make_composer_env(ranges="train", seed=None, training=True, **task_kwargs):
     **task_kwargs: `physics_timestep`, `integrator`.
 
   A diverging simulation ends the episode with discount 0 (a crash) instead of
-  raising.
+  raising. The MJCF is compiled once: nothing in it changes between episodes,
+  and recompiling (composer's default) costs ~45 ms a reset.
   """
   task = SwingingGateTask(ranges=ranges, training=training, **task_kwargs)
   return composer.Environment(
       task, random_state=seed, strip_singleton_obs_buffer_dim=True,
-      raise_exception_on_physics_error=False)
+      raise_exception_on_physics_error=False,
+      recompile_mjcf_every_episode=False)

@@ -1,0 +1,1 @@
+"""Benchmarks that print JSON: ``python -m agile_rl.bench env``."""
