@@ -169,12 +169,14 @@ def test_crash_terminates(start, thrust, why):
     assert 1 - 2 * (previous[1] ** 2 + previous[2] ** 2) >= 0
 
 
-def test_diverging_simulation_is_reset_and_reported_as_a_crash():
+@pytest.mark.parametrize("field, value", [("qvel", np.nan), ("qpos", np.inf),
+                                          ("qpos", 1e12)])
+def test_diverging_simulation_is_reset_and_reported_as_a_crash(field, value):
   env = BatchedGateEnv(4, seed=0, dtype=torch.float64)
   reference = BatchedGateEnv(4, seed=0, dtype=torch.float64)
   env.reset(), reference.reset()
   fly(env, [HOVER] * 10), fly(reference, [HOVER] * 10)
-  env.batch.bind("qvel")[2, 0] = np.nan  # inject a non-finite state
+  env.batch.bind(field)[2, 0] = value  # inject a diverged state
   td = env.step(action_td(env, HOVER))["next"]
   td_ref = reference.step(action_td(reference, HOVER))["next"]
   np.testing.assert_array_equal(td["terminated"][:, 0].numpy(),

@@ -3,10 +3,16 @@
 (a) the naive design: TorchRL `ParallelEnv` of `--workers` processes, each a
     `ComposerGateEnv` (one composer `Environment`, one Python step per sim);
 (b) `BatchedGateEnv` with `--num-envs` simulations on `--nthread` threads,
-    stepped by a TorchRL rollout (random actions, automatic partial resets);
+    under the collector's inner loop (random action, `step_and_maybe_reset`,
+    so crashed drones are reset);
 (c) raw `mujoco.batch.Batch.step` on the same model and thread count, with
-    random controls written each step: the physics limit.
-Prints the three rates and the ratios b/a and b/c.
+    random controls written each step: the physics limit. So that it steps
+    states like (b)'s (near the gate, not drones fallen far away), all its
+    simulations restart from (b)'s start states once per (b)'s mean episode
+    length under the random policy.
+The three are measured in alternating rounds, so that a slow spell of a shared
+machine hits all of them; the figures are medians over rounds and the ratios
+b/a and b/c medians of the per-round ratios.
 """
 
 import os
@@ -16,10 +22,12 @@ import mujoco
 import mujoco.batch
 import numpy as np
 import torch
+from dm_control import mjcf
 from torchrl.envs import EnvCreator, ParallelEnv
 
 from agile_rl.envs import BatchedGateEnv, ComposerGateEnv
 from agile_rl.envs.crazyflie import MAX_ROTOR_THRUST
+from agile_rl.envs.task import SwingingGateTask
 
 
 def add_arguments(parser):
@@ -29,14 +37,14 @@ def add_arguments(parser):
                       help="MuJoCo threads for (b) and (c)")
   parser.add_argument("--workers", type=int, default=2,
                       help="ParallelEnv processes for (a)")
-  parser.add_argument("--seconds", type=float, default=5.0,
-                      help="approximate measuring time per figure")
+  parser.add_argument("--rounds", type=int, default=5,
+                      help="alternating measuring rounds")
+  parser.add_argument("--seconds", type=float, default=1.5,
+                      help="measuring time per figure and round")
 
 
 def _rate(step, steps_per_call, seconds):
-  """env-steps/s of `step()`, after a warm-up, over about `seconds`."""
-  for _ in range(3):
-    step()
+  """env-steps/s of `step()` over about `seconds`."""
   calls, start = 0, time.perf_counter()
   while time.perf_counter() - start < seconds:
     step()
@@ -44,58 +52,89 @@ def _rate(step, steps_per_call, seconds):
   return calls * steps_per_call / (time.perf_counter() - start)
 
 
-def _random_policy_rate(env, seconds):
-  """env-steps/s of the collector's inner loop: a random action, then
+class CollectorLoop:
+  """The collector's inner loop with a random policy: a random action, then
   `step_and_maybe_reset` (which resets the simulations that are done)."""
-  td = env.reset()
-  action_spec = env.action_spec
-  def step():
-    nonlocal td
-    td.set("action", action_spec.rand())
-    _, td = env.step_and_maybe_reset(td)
-  try:
-    return _rate(step, env.batch_size.numel(), seconds)
-  finally:
-    env.close()
+
+  def __init__(self, env):
+    self.env = env
+    self.steps_per_call = env.batch_size.numel()
+    self._td = env.reset()
+    self.steps = self.episodes = 0
+
+  def __call__(self):
+    self._td.set("action", self.env.action_spec.rand())
+    td, self._td = self.env.step_and_maybe_reset(self._td)
+    self.steps += self.steps_per_call
+    self.episodes += int(td["next", "done"].sum())
+
+  @property
+  def mean_episode_length(self):
+    return self.steps / max(self.episodes, 1)
 
 
-def naive_parallel(workers, seconds):
-  env = ParallelEnv(workers, EnvCreator(ComposerGateEnv))
-  env.set_seed(0)
-  return _random_policy_rate(env, seconds)
+class RawBatch:
+  """`Batch.step` of the task's model with random controls: no TorchRL, no
+  termination checks; every `restart_every` steps all simulations go back to
+  the `start` state rows."""
 
+  def __init__(self, num_envs, nthread, start, restart_every):
+    task = SwingingGateTask()
+    self._physics = mjcf.Physics.from_mjcf_model(task.root_entity.mjcf_model)
+    self._batch = mujoco.batch.Batch(self._physics.model.ptr, num_envs,
+                                     nthread=nthread, persistent=True)
+    self._ctrl = self._batch.bind("ctrl")
+    self._rng = np.random.default_rng(0)
+    self._nstep = task.physics_steps_per_control_step
+    self._start = start
+    self._restart_every = max(1, int(round(restart_every)))
+    self._calls = 0
+    self.steps_per_call = num_envs
 
-def batched(num_envs, nthread, seconds):
-  return _random_policy_rate(
-      BatchedGateEnv(num_envs, nthread=nthread, seed=0), seconds)
-
-
-def raw_batch(num_envs, nthread, seconds):
-  model = BatchedGateEnv(1, seed=0).model
-  batch = mujoco.batch.Batch(model, num_envs, nthread=nthread, persistent=True)
-  ctrl = batch.bind("ctrl")
-  rng = np.random.default_rng(0)
-  nstep = 4
-  def step():
-    ctrl[:] = rng.uniform(0.0, MAX_ROTOR_THRUST, ctrl.shape)
-    batch.step(nstep=nstep, stage=mujoco.mjtStage.mjSTAGE_VEL)
-  return _rate(step, num_envs, seconds)
+  def __call__(self):
+    if self._calls % self._restart_every == 0:
+      self._batch.state[:] = self._start
+      self._batch.forward()
+    self._calls += 1
+    self._ctrl[:] = self._rng.uniform(0.0, MAX_ROTOR_THRUST, self._ctrl.shape)
+    self._batch.step(nstep=self._nstep, stage=mujoco.mjtStage.mjSTAGE_VEL)
 
 
 def run(args):
   torch.set_num_threads(1)  # the envs' work is MuJoCo's; keep torch out of its way
-  a = naive_parallel(args.workers, args.seconds)
-  b = batched(args.num_envs, args.nthread, args.seconds)
-  c = raw_batch(args.num_envs, args.nthread, args.seconds)
+  naive = ParallelEnv(args.workers, EnvCreator(ComposerGateEnv))
+  naive.set_seed(0)
+  batched = BatchedGateEnv(args.num_envs, nthread=args.nthread, seed=0)
+  loops = {"a": CollectorLoop(naive), "b": CollectorLoop(batched)}
+  start = batched.batch.state.copy()
+  rates = {name: [] for name in ("a", "b", "c")}
+  try:
+    for _ in range(50):  # warm up; calibrates (b)'s episode length for (c)
+      loops["b"]()
+    loops["a"]()
+    loops["c"] = RawBatch(args.num_envs, args.nthread, start,
+                          loops["b"].mean_episode_length)
+    for _ in range(args.rounds):
+      for name, loop in loops.items():
+        rates[name].append(_rate(loop, loop.steps_per_call, args.seconds))
+  finally:
+    naive.close()
+    batched.close()
+  rates = {name: np.array(r) for name, r in rates.items()}
   return {
       "benchmark": "env",
       "cpus": os.cpu_count(),
       "num_envs": args.num_envs,
       "nthread": args.nthread,
       "workers": args.workers,
-      "a_parallel_composer_steps_per_s": round(a),
-      "b_batched_steps_per_s": round(b),
-      "c_raw_batch_steps_per_s": round(c),
-      "b_over_a": round(b / a, 2),
-      "b_over_c": round(b / c, 3),
+      "rounds": args.rounds,
+      "random_policy_mean_episode_steps": round(
+          loops["b"].mean_episode_length, 1),
+      "a_parallel_composer_steps_per_s": round(float(np.median(rates["a"]))),
+      "b_batched_steps_per_s": round(float(np.median(rates["b"]))),
+      "c_raw_batch_steps_per_s": round(float(np.median(rates["c"]))),
+      "b_over_a": round(float(np.median(rates["b"] / rates["a"])), 2),
+      "b_over_c": round(float(np.median(rates["b"] / rates["c"])), 3),
+      "b_over_c_per_round": [round(float(x), 3)
+                             for x in rates["b"] / rates["c"]],
   }
