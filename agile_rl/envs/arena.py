@@ -13,10 +13,12 @@ class FlightArena(composer.Arena):
 
   def _build(self, name="arena"):
     super()._build(name=name)
-    # Large enough for the 20 m termination radius around the gate.
     self._mjcf_root.visual.headlight.ambient = [0.4, 0.4, 0.4]
     self._mjcf_root.statistic.extent = 6.0
     self._mjcf_root.statistic.center = [2.0, 0.0, 3.0]
+    self._mjcf_root.asset.add(
+        "texture", name="sky", type="skybox", builtin="gradient", width=256,
+        height=256, rgb1=[0.55, 0.7, 0.85], rgb2=[0.1, 0.15, 0.25])
     self._mjcf_root.asset.add(
         "texture", name="grid", type="2d", builtin="checker", width=256,
         height=256, rgb1=[0.25, 0.3, 0.35], rgb2=[0.35, 0.4, 0.45])
@@ -27,7 +29,10 @@ class FlightArena(composer.Arena):
         material="grid", contype=0, conaffinity=0)
     self._mjcf_root.worldbody.add("light", name="sun", pos=[2, -2, 10],
                                   dir=[0, 0.2, -1], directional=True)
-    # Side view from -y: the drone flies along +x through a gate swinging in y-z.
+    # Behind the start, looking along +x: the ring face-on, its swing in y-z.
+    self._mjcf_root.worldbody.add("camera", name="behind", pos=[-5.0, 0.0, 3.5],
+                                  xyaxes=[0, -1, 0, 0.1, 0, 1])
+    # Side view from -y: the drone's path along +x, the ring edge-on.
     self._mjcf_root.worldbody.add("camera", name="side", pos=[1.5, -9.0, 3.5],
                                   xyaxes=[1, 0, 0, 0, 0.1, 1])
     self._mjcf_root.worldbody.add("camera", name="chase", pos=[-3.0, -3.0, 4.5],
