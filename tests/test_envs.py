@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 from tensordict import TensorDict
-from torchrl.envs import ParallelEnv
+from torchrl.envs import EnvCreator, ParallelEnv
 from torchrl.envs.utils import check_env_specs
 
 from agile_rl.envs import (RANGES, BatchedGateEnv, ComposerGateEnv,
@@ -40,6 +40,15 @@ def test_check_env_specs_parallel_two_workers():
   assert not torch.equal(positions[0], positions[1])
   # and per simulation inside a worker
   assert len({tuple(p.tolist()) for p in positions.reshape(-1, 3)}) == 8
+  env.close()
+
+
+def test_check_env_specs_parallel_composer_envs():
+  env = ParallelEnv(2, EnvCreator(ComposerGateEnv))
+  env.set_seed(0)
+  check_env_specs(env)
+  td = env.reset()
+  assert not torch.equal(td["drone", "position"][0], td["drone", "position"][1])
   env.close()
 
 
