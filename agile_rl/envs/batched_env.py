@@ -150,8 +150,9 @@ class BatchedGateEnv(EnvBase):
     """Puts simulations `ids` at rest: the drone level at `drone_positions`
     [m, world, (len(ids), 3)], the gate at hinge angles `gate_angles` [rad]."""
     ids = np.asarray(ids, dtype=np.int64)
-    # The integration state mj_resetData gives, written as rows: the same
-    # state as Batch.reset at a twentieth of its cost per simulation.
+    # The integration state mj_resetData gives, written as rows: the state
+    # Batch.reset makes, without its per-simulation mj_resetData (measured
+    # 0.8 ms a step for the ~50 resets of 1024 randomly flown drones).
     self._state[ids] = self._default_state
     d = self._drone_qpos
     self._qpos[ids, d:d + 3] = drone_positions
