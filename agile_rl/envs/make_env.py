@@ -1,0 +1,34 @@
+"""`make_env`: the base env with the whole transform stack, the policy-facing env."""
+
+from torchrl.envs import Compose, TransformedEnv
+
+from agile_rl.envs.factory import make_base_env
+from agile_rl.transforms.ctbr import CTBRController
+from agile_rl.transforms.episode import EpisodeStats
+from agile_rl.transforms.observation import GateObservation
+from agile_rl.transforms.rewards import make_reward
+
+
+def make_env(num_envs, num_workers=1, reward="sync", ranges="train", seed=None,
+             training=True, controller=None, **base_kwargs):
+  """The swinging-gate task as the policy sees it.
+
+  Args:
+    num_envs, num_workers, ranges, seed, training, **base_kwargs: as
+      `make_base_env`.
+    reward: the thesis's reward function, "target", "sparse" or "sync".
+    controller: a `CTBRController` (None: the default one).
+
+  Returns:
+    ``TransformedEnv(make_base_env(...), Compose(CTBRController,
+    GateObservation, <reward terms>, EpisodeStats))``. Policy-facing keys:
+    ``"observation"`` (19 float32, see GateObservation) and ``"action"`` in
+    [-1, 1]^4 (collective thrust, roll, pitch, yaw rate; see CTBRController).
+    The raw keys, ``("reward_terms", NAME)`` and ``"episode"`` stay available.
+  """
+  rewards = make_reward(reward)  # a bad name fails before any env is built
+  base = make_base_env(num_envs, num_workers, ranges=ranges, seed=seed,
+                       training=training, **base_kwargs)
+  return TransformedEnv(base, Compose(
+      controller or CTBRController(), GateObservation(), rewards,
+      EpisodeStats()))

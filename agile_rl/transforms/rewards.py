@@ -1,0 +1,163 @@
+"""Reward terms of the thesis (section 3.3), one TorchRL transform each.
+
+Each term is computed from the state after the step, added to ``"reward"``
+and written under ``("reward_terms", NAME)`` for logging (0 at reset). The
+thesis's three reward functions are compositions (`make_reward`):
+
+    target = r_target
+    sparse = r_target + r_gate
+    sync   = r_target + r_gate + r_sync
+
+There is no crash penalty: a crash simply ends the reward stream.
+"""
+
+import torch
+from torchrl.data import Categorical, Unbounded
+from torchrl.envs.transforms import Compose, Transform
+
+from agile_rl.envs.initial_state import TARGET_POSITION
+from agile_rl.transforms.episode_memory import carry_over
+
+TERMS = "reward_terms"
+GATE_RADIUS = 0.1
+"""Drone-to-gate-centre distance [m] that counts as passing through the gate
+(the thesis's traversal criterion)."""
+GATE_BONUS = 100.0
+"""The one-time gate bonus: two orders of magnitude above a step's terms."""
+GATE_BONUS_PAID_KEY = ("gate_bonus", "paid")
+
+
+def within_gate(drone_position, gate_position, radius=GATE_RADIUS):
+  """True where the drone is within `radius` [m] of the ring centre, (..., 1)."""
+  distance = torch.linalg.vector_norm(gate_position - drone_position, dim=-1,
+                                      keepdim=True)
+  return distance <= radius
+
+
+def _inverse_square(x):
+  return 1.0 / (1.0 + x * x)
+
+
+class RewardTerm(Transform):
+  """A term added to ``"reward"`` and logged under ``("reward_terms", name)``."""
+
+  name = None
+
+  def __init__(self):
+    super().__init__(in_keys=[], out_keys=[])
+
+  def term(self, tensordict, next_tensordict):
+    """The term, (..., 1), from the step's state and the next one."""
+    raise NotImplementedError
+
+  def _step(self, tensordict, next_tensordict):
+    term = self.term(tensordict, next_tensordict)
+    reward = next_tensordict.get("reward")
+    next_tensordict.set((TERMS, self.name), term.to(reward.dtype))
+    next_tensordict.set("reward", reward + term.to(reward.dtype))
+    return next_tensordict
+
+  # The base env writes its reward in the dtype of its raw keys.
+  def _reset(self, tensordict, tensordict_reset):
+    like = tensordict_reset.get(("drone", "position"))
+    tensordict_reset.set((TERMS, self.name), torch.zeros(
+        (*tensordict_reset.batch_size, 1), dtype=like.dtype, device=like.device))
+    return tensordict_reset
+
+  def transform_observation_spec(self, observation_spec):
+    like = observation_spec[("drone", "position")]
+    observation_spec[(TERMS, self.name)] = Unbounded(
+        shape=(*observation_spec.shape, 1), dtype=like.dtype, device=like.device)
+    return observation_spec
+
+
+class TargetReward(RewardTerm):
+  """r_target = r_dist + r_dist (r_up + r_spin) (eq. 3.2-3.5), in [0, 3]:
+
+    r_dist = 1 / (1 + d^2),    d = |p_target - p_drone| [m]
+    r_up   = 1 / (1 + tilt^2), tilt = 1 - (body z . world z)
+    r_spin = 1 / (1 + r^2),    r = yaw body rate [rad/s]
+  """
+
+  name = "target"
+
+  def __init__(self, target_position=TARGET_POSITION):
+    super().__init__()
+    self.register_buffer("target_position",
+                         torch.as_tensor(target_position, dtype=torch.float64))
+
+  def term(self, tensordict, next_tensordict):
+    position = next_tensordict.get(("drone", "position"))
+    w, x, y, z = next_tensordict.get(("drone", "quaternion")).unbind(-1)
+    yaw_rate = next_tensordict.get(("drone", "body_rates"))[..., 2:]
+    target = self.target_position.to(position.dtype)
+    r_dist = _inverse_square(torch.linalg.vector_norm(
+        target - position, dim=-1, keepdim=True))
+    # body z . world z is the (3, 3) entry of the rotation matrix
+    tilt = (2 * (x * x + y * y)).unsqueeze(-1)
+    return r_dist + r_dist * (_inverse_square(tilt) + _inverse_square(yaw_rate))
+
+
+class GateBonus(RewardTerm):
+  """r_gate (eq. 3.6-3.7): `bonus` on the first step of an episode with the
+  drone within `radius` [m] of the ring centre, once per episode.
+
+  Its memory, ``("gate_bonus", "paid")``, lives in the tensordict and is
+  cleared on (partial) reset.
+  """
+
+  name = "gate"
+
+  def __init__(self, bonus=GATE_BONUS, radius=GATE_RADIUS):
+    super().__init__()
+    self.bonus = float(bonus)
+    self.radius = float(radius)
+
+  def term(self, tensordict, next_tensordict):
+    paid = tensordict.get(GATE_BONUS_PAID_KEY)
+    within = within_gate(next_tensordict.get(("drone", "position")),
+                         next_tensordict.get(("gate", "position")), self.radius)
+    pay = within & ~paid
+    next_tensordict.set(GATE_BONUS_PAID_KEY, paid | within)
+    return pay * self.bonus
+
+  def _reset(self, tensordict, tensordict_reset):
+    tensordict_reset = super()._reset(tensordict, tensordict_reset)
+    fresh = torch.zeros((*tensordict_reset.batch_size, 1), dtype=torch.bool,
+                        device=tensordict_reset.device)
+    return carry_over(tensordict, tensordict_reset, GATE_BONUS_PAID_KEY, fresh)
+
+  def transform_observation_spec(self, observation_spec):
+    observation_spec = super().transform_observation_spec(observation_spec)
+    observation_spec[GATE_BONUS_PAID_KEY] = Categorical(
+        2, shape=(*observation_spec.shape, 1), dtype=torch.bool,
+        device=observation_spec.device)
+    return observation_spec
+
+
+class SyncReward(RewardTerm):
+  """r_sync = 1 / (1 + (y_gate - y_drone)^2) + 1 / (1 + (z_gate - z_drone)^2)
+  (eq. 3.9-3.10), positions in m, world frame: stay in line with the gate."""
+
+  name = "sync"
+
+  def term(self, tensordict, next_tensordict):
+    offset = (next_tensordict.get(("gate", "position"))
+              - next_tensordict.get(("drone", "position")))
+    return _inverse_square(offset[..., 1:2]) + _inverse_square(offset[..., 2:3])
+
+
+REWARDS = {
+    "target": (TargetReward,),
+    "sparse": (TargetReward, GateBonus),
+    "sync": (TargetReward, GateBonus, SyncReward),
+}
+
+
+def make_reward(name):
+  """The thesis's reward function `name` ("target", "sparse" or "sync") as a
+  `Compose` of its terms."""
+  if name not in REWARDS:
+    raise ValueError(f"reward={name!r}; allowed values: "
+                     f"{', '.join(map(repr, REWARDS))}")
+  return Compose(*(term() for term in REWARDS[name]))

@@ -1,0 +1,126 @@
+"""Reward terms at hand-made states, and the once-per-episode gate bonus in real envs."""
+
+import numpy as np
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.envs.utils import check_env_specs
+
+from agile_rl.envs import StartRanges, make_env
+from agile_rl.envs.initial_state import TARGET_POSITION
+from agile_rl.transforms.rewards import (GATE_BONUS_PAID_KEY, GateBonus,
+                                         SyncReward, TargetReward, make_reward)
+from agile_rl.transforms.ctbr import C_MAX
+from agile_rl.envs.crazyflie import GRAVITY
+
+HOVER = [2 * GRAVITY / C_MAX - 1, 0.0, 0.0, 0.0]
+LEVEL = [1.0, 0.0, 0.0, 0.0]
+
+
+def state(position, quaternion=LEVEL, body_rates=(0, 0, 0), gate=(2, 0, 3)):
+  row = lambda x: torch.tensor(np.array([x], dtype=np.float64))
+  return TensorDict({
+      ("drone", "position"): row(position),
+      ("drone", "quaternion"): row(quaternion),
+      ("drone", "body_rates"): row(body_rates),
+      ("gate", "position"): row(gate),
+  }, batch_size=[1])
+
+
+@pytest.mark.parametrize("offset, quaternion, yaw_rate, expected", [
+    ((0, 0, 0), LEVEL, 0.0, 3.0),                     # at the target, level
+    ((1, 0, 0), LEVEL, 0.0, 0.5 + 0.5 * 2),           # d = 1 m: r_dist = 1/2
+    ((0, 2, 0), LEVEL, 0.0, 0.2 + 0.2 * 2),           # d = 2 m: r_dist = 1/5
+    ((0, 0, 0), [np.cos(np.pi / 4), np.sin(np.pi / 4), 0, 0], 0.0,
+     1 + 1 * (0.5 + 1)),                              # rolled 90 deg: tilt 1
+    ((0, 0, 0), LEVEL, 1.0, 1 + 1 * (1 + 0.5)),       # yaw rate 1 rad/s
+    ((0, 0, 3), [0.0, 1.0, 0.0, 0.0], 2.0,
+     0.1 + 0.1 * (1 / 5 + 1 / 5)),                    # upside down: tilt 2
+])
+def test_target_term(offset, quaternion, yaw_rate, expected):
+  td = state(TARGET_POSITION + np.array(offset), quaternion, (0.3, -0.2, yaw_rate))
+  assert TargetReward().term(None, td).item() == pytest.approx(expected, rel=1e-12)
+
+
+def test_sync_term():
+  td = state([0, 0, 3], gate=(2, 1, 3))
+  assert SyncReward().term(None, td).item() == pytest.approx(0.5 + 1.0)
+  td = state([0, 0.5, 1], gate=(2, -0.5, 3))
+  assert SyncReward().term(None, td).item() == pytest.approx(0.5 + 0.2)
+
+
+def test_gate_bonus_term_pays_once():
+  bonus = GateBonus()
+  before = state([2.0, 0.05, 3.0]).set(GATE_BONUS_PAID_KEY,
+                                       torch.zeros(1, 1, dtype=torch.bool))
+  inside = state([2.0, 0.0, 3.09])
+  assert bonus.term(before, inside).item() == 100.0
+  assert inside[GATE_BONUS_PAID_KEY].item()
+  again = state([2.0, 0.0, 3.0])
+  assert bonus.term(inside, again).item() == 0.0
+  outside = state([2.0, 0.0, 3.11]).set(GATE_BONUS_PAID_KEY,
+                                        torch.zeros(1, 1, dtype=torch.bool))
+  assert bonus.term(outside, state([2.0, 0.101, 3.0])).item() == 0.0
+
+
+AT_THE_GATE = StartRanges(gate_angle=(0.0, 0.0), drone_x=(2.0, 2.0),
+                          drone_y=(0.0, 0.0), drone_z=(0.0, 0.0))
+"""Starts the drone level at the resting ring's centre, (2, 0, 3)."""
+
+
+def hover(env, steps, td):
+  out = []
+  for _ in range(steps):
+    td["action"] = torch.tensor(HOVER).expand(env.action_spec.shape).clone()
+    td = env.step_and_maybe_reset(td)
+    out.append(td[0]["next"].clone())
+    td = td[1]
+  return out, td
+
+
+@pytest.mark.parametrize("num_workers", [1, 2])
+def test_gate_bonus_once_per_episode_and_per_env_on_partial_reset(num_workers):
+  env = make_env(4, num_workers, reward="sync", ranges=AT_THE_GATE, seed=0)
+  td = env.reset()
+  out, td = hover(env, 10, td)
+  gate = torch.stack([o["reward_terms", "gate"] for o in out])  # (T, *batch, 1)
+  # paid at the first step only, in every env (workers included)
+  assert (gate[0] == 100).all() and (gate[1:] == 0).all()
+  # sync and target terms are there too
+  reward = torch.stack([o["reward"] for o in out])
+  terms = sum(torch.stack([o["reward_terms", k] for o in out])
+              for k in ("target", "gate", "sync"))
+  torch.testing.assert_close(reward, terms)
+  # partially reset one env: it is paid again, the others are not
+  reset = torch.zeros(env.batch_size + (1,), dtype=torch.bool)
+  reset.view(-1)[1] = True
+  td.set("_reset", reset)
+  td = env.reset(td)
+  assert td["reward_terms", "gate"].abs().max() == 0
+  out, td = hover(env, 3, td)
+  gate = torch.stack([o["reward_terms", "gate"] for o in out]).reshape(3, 4)
+  np.testing.assert_array_equal(gate.numpy(),
+                                [[0, 100, 0, 0], [0, 0, 0, 0], [0, 0, 0, 0]])
+  # a full reset pays everyone again
+  td = env.reset()
+  out, _ = hover(env, 1, td)
+  assert (out[0]["reward_terms", "gate"] == 100).all()
+  env.close()
+
+
+@pytest.mark.parametrize("reward", ["target", "sparse", "sync"])
+@pytest.mark.parametrize("num_workers", [1, 2])
+def test_check_env_specs_make_env(reward, num_workers):
+  env = make_env(4, num_workers, reward=reward, seed=0)
+  check_env_specs(env)
+  assert set(env.observation_spec["reward_terms"].keys()) == {
+      "target": {"target"}, "sparse": {"target", "gate"},
+      "sync": {"target", "gate", "sync"}}[reward]
+  env.close()
+
+
+def test_unknown_reward():
+  with pytest.raises(ValueError, match="reward='dense'.*'target', 'sparse', 'sync'"):
+    make_reward("dense")
+  with pytest.raises(ValueError, match="reward='dense'"):
+    make_env(4, reward="dense")
