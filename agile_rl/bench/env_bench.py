@@ -5,6 +5,9 @@
 (b) `BatchedGateEnv` with `--num-envs` simulations on `--nthread` threads,
     under the collector's inner loop (random action, `step_and_maybe_reset`,
     so crashed drones are reset);
+(d) the full stack, `make_env(--num-envs, reward="sync")` (CTBR controller,
+    observation, reward terms, episode bookkeeping), random policy actions in
+    [-1, 1]^4, under the same loop;
 (c) raw `mujoco.batch.Batch.step` on the same model and thread count, with
     random controls written each step: the physics limit. So that it steps
     states like (b)'s (near the gate, not drones fallen far away), all its
@@ -25,7 +28,7 @@ import torch
 from dm_control import mjcf
 from torchrl.envs import EnvCreator, ParallelEnv
 
-from agile_rl.envs import BatchedGateEnv, ComposerGateEnv
+from agile_rl.envs import BatchedGateEnv, ComposerGateEnv, make_env
 from agile_rl.envs.crazyflie import MAX_ROTOR_THRUST
 from agile_rl.envs.task import SwingingGateTask
 
@@ -105,13 +108,15 @@ def run(args):
   naive = ParallelEnv(args.workers, EnvCreator(ComposerGateEnv))
   naive.set_seed(0)
   batched = BatchedGateEnv(args.num_envs, nthread=args.nthread, seed=0)
-  loops = {"a": CollectorLoop(naive), "b": CollectorLoop(batched)}
+  full = make_env(args.num_envs, reward="sync", nthread=args.nthread, seed=0)
+  loops = {"a": CollectorLoop(naive), "b": CollectorLoop(batched),
+           "d": CollectorLoop(full)}
   start = batched.batch.state.copy()
-  rates = {name: [] for name in ("a", "b", "c")}
+  rates = {name: [] for name in ("a", "b", "c", "d")}
   try:
     for _ in range(50):  # warm up; calibrates (b)'s episode length for (c)
       loops["b"]()
-    loops["a"]()
+    loops["a"](), loops["d"]()
     loops["c"] = RawBatch(args.num_envs, args.nthread, start,
                           loops["b"].mean_episode_length)
     for _ in range(args.rounds):
@@ -120,6 +125,7 @@ def run(args):
   finally:
     naive.close()
     batched.close()
+    full.close()
   rates = {name: np.array(r) for name, r in rates.items()}
   return {
       "benchmark": "env",
@@ -128,13 +134,15 @@ def run(args):
       "nthread": args.nthread,
       "workers": args.workers,
       "rounds": args.rounds,
-      "random_policy_mean_episode_steps": round(
-          loops["b"].mean_episode_length, 1),
+      "b_mean_episode_steps": round(loops["b"].mean_episode_length, 1),
+      "d_mean_episode_steps": round(loops["d"].mean_episode_length, 1),
       "a_parallel_composer_steps_per_s": round(float(np.median(rates["a"]))),
       "b_batched_steps_per_s": round(float(np.median(rates["b"]))),
       "c_raw_batch_steps_per_s": round(float(np.median(rates["c"]))),
+      "d_make_env_sync_steps_per_s": round(float(np.median(rates["d"]))),
       "b_over_a": round(float(np.median(rates["b"] / rates["a"])), 2),
       "b_over_c": round(float(np.median(rates["b"] / rates["c"])), 3),
       "b_over_c_per_round": [round(float(x), 3)
                              for x in rates["b"] / rates["c"]],
+      "d_over_b": round(float(np.median(rates["d"] / rates["b"])), 3),
   }
