@@ -88,8 +88,10 @@ def test_saturation_keeps_thrust_and_torque_direction():
 def closed_loop(action, steps, ctbr=None, start=(0.0, 0.0, 3.0)):
   """Flies one drone with a constant policy action; returns its body rates
   [rad/s] and positions [m] after each control step."""
-  env = TransformedEnv(BatchedGateEnv(1, seed=0, dtype=torch.float64),
-                       ctbr or CTBRController())
+  ctbr = ctbr or CTBRController()
+  rate_law = ctbr.law if ctbr.rate_loop == "physics" else None
+  env = TransformedEnv(BatchedGateEnv(1, seed=0, dtype=torch.float64,
+                                      rate_law=rate_law), ctbr)
   td = env.reset()
   env.base_env.set_start_states([0], np.array([start]), [0.0])
   td = env.reset(TensorDict({"_reset": torch.zeros(1, 1, dtype=torch.bool)}, [1]))
@@ -102,18 +104,21 @@ def closed_loop(action, steps, ctbr=None, start=(0.0, 0.0, 3.0)):
   return np.array(rates), np.array(positions)
 
 
-def test_hover_command_holds_position():
-  _, positions = closed_loop([HOVER_A0, 0, 0, 0], 120)
+@pytest.mark.parametrize("rate_loop", ["control", "physics"])
+def test_hover_command_holds_position(rate_loop):
+  _, positions = closed_loop([HOVER_A0, 0, 0, 0], 120,
+                             CTBRController(rate_loop=rate_loop))
   assert np.linalg.norm(positions - [0.0, 0.0, 3.0], axis=1).max() < 0.01
 
 
+@pytest.mark.parametrize("rate_loop", ["control", "physics"])
 @pytest.mark.parametrize("axis, time_constant", [(0, 0.08), (1, 0.08), (2, 0.2)])
-def test_rate_step_is_tracked_with_its_gain(axis, time_constant):
+def test_rate_step_is_tracked_with_its_gain(axis, time_constant, rate_loop):
   """A 1 rad/s step: 90 % within 2.3 time constants (1 + D) / P, plus a
   control step of sampling delay; roll and pitch within 0.2 s."""
   action = [HOVER_A0, 0.0, 0.0, 0.0]
   action[1 + axis] = 1.0 / CTBRController().omega_max[axis].item()
-  rates, _ = closed_loop(action, 60)
+  rates, _ = closed_loop(action, 60, CTBRController(rate_loop=rate_loop))
   reached = np.flatnonzero(rates[:, axis] >= 0.9)[0] + 1
   seconds = reached / 60
   assert seconds <= 2.3 * time_constant + 1 / 60
@@ -155,7 +160,33 @@ def test_backward_memory_is_cleared_on_partial_reset():
   assert (td[PREVIOUS_RATES_KEY][1] == 0).all()
 
 
+def test_physics_rate_loop_tracks_closer_to_continuous_time():
+  """At 240 Hz the sampled loop is nearer the continuous first-order response
+  1 - exp(-t / 0.08 s) than at 60 Hz."""
+  action = [HOVER_A0, 0.1, 0.0, 0.0]
+  t = np.arange(1, 13) / 60
+  ideal = 1 - np.exp(-t / 0.08)
+  errors = {}
+  for rate_loop in ("control", "physics"):
+    rates, _ = closed_loop(action, 12, CTBRController(rate_loop=rate_loop))
+    errors[rate_loop] = np.abs(rates[:, 0] - ideal).max()
+  assert errors["physics"] < errors["control"]
+  assert errors["physics"] < 0.05
+
+
+def test_check_env_specs_physics_rate_loop():
+  from agile_rl.envs import make_env
+  for workers in (1, 2):
+    env = make_env(4, workers, rate_loop="physics", seed=0)
+    check_env_specs(env)
+    env.close()
+
+
 def test_bad_controller_arguments():
+  with pytest.raises(ValueError, match="rate_loop='fast'.*'control', 'physics'"):
+    CTBRController(rate_loop="fast")
+  with pytest.raises(ValueError, match="needs derivative='implicit'"):
+    CTBRController(rate_loop="physics", derivative="backward")
   with pytest.raises(ValueError, match="derivative='forward'.*'implicit', 'backward'"):
     CTBRController(derivative="forward")
   with pytest.raises(ValueError, match="c_max=30.*allowed values"):

@@ -18,8 +18,9 @@ from torchrl.envs import EnvBase
 
 from agile_rl.envs import termination
 from agile_rl.envs.initial_state import draw_start_states
+from agile_rl.envs.crazyflie import MAX_ROTOR_THRUST
 from agile_rl.envs.raw_keys import (CONTACT_SENSOR, RAW_KEYS, UNITS,
-                                    make_specs, rotor_thrusts)
+                                    checked_action, make_specs, rotor_thrusts)
 from agile_rl.envs.task import SwingingGateTask
 
 _VEL = mujoco.mjtStage.mjSTAGE_VEL
@@ -49,6 +50,10 @@ class BatchedGateEnv(EnvBase):
     nthread: threads of MuJoCo's pool (>= 1); None: all CPUs.
     seed: seed of the simulations' start states; None: fresh entropy.
     dtype: dtype of the raw keys and the action (the physics runs in float64).
+    rate_law: None, or an `agile_rl.transforms.ctbr.RateLaw` to run at every
+      physics substep on that substep's gyro reading; the action is then
+      (c [m/s^2] in [0, c_max], body-rate setpoints [rad/s] in
+      [-omega_max, omega_max]) instead of the four rotor thrusts [N].
     **task_kwargs: `physics_timestep`, `integrator` of `SwingingGateTask`.
 
   Keys as `ComposerGateEnv`'s. Partial resets follow ``"_reset"``. A
@@ -60,15 +65,24 @@ class BatchedGateEnv(EnvBase):
   raw_key_units = UNITS
 
   def __init__(self, num_envs, *, ranges="train", training=True, nthread=None,
-               seed=None, dtype=torch.float32, device="cpu", **task_kwargs):
+               seed=None, dtype=torch.float32, device="cpu", rate_law=None,
+               **task_kwargs):
     num_envs = check_positive_int("num_envs", num_envs)
     if nthread is not None:
       nthread = check_positive_int("nthread", nthread)
     task = SwingingGateTask(ranges=ranges, training=training, **task_kwargs)
     super().__init__(device=device, batch_size=torch.Size([num_envs]))
     self._dtype = dtype
+    self._rate_law = rate_law
+    if rate_law is None:
+      self._action_low, self._action_high = 0.0, MAX_ROTOR_THRUST
+    else:
+      omega_max = rate_law.omega_max.numpy()
+      self._action_low = np.concatenate([[0.0], -omega_max])
+      self._action_high = np.concatenate([[rate_law.c_max], omega_max])
     (self.observation_spec, self.action_spec, self.reward_spec,
-     self.done_spec) = make_specs(self.batch_size, dtype)
+     self.done_spec) = make_specs(self.batch_size, dtype, self._action_low,
+                                  self._action_high)
 
     self.task = task
     # The physics owns the compiled model; keep it alive with the batch.
@@ -177,13 +191,22 @@ class BatchedGateEnv(EnvBase):
     return self._output(false, false)
 
   def _step(self, tensordict):
-    self._ctrl[:] = rotor_thrusts(tensordict.get("action"), self.batch_size)
+    action = tensordict.get("action")
     diverged = np.zeros(self.num_envs, dtype=bool)
-    try:
-      self._batch.step(nstep=self._n_substeps, stage=_VEL)
-    except mujoco.batch.SimulationError as error:
-      # MuJoCo raised in these simulations; they kept their previous state.
-      diverged[error.ids] = True
+    if self._rate_law is None:
+      self._ctrl[:] = rotor_thrusts(action, self.batch_size)
+      self._advance(self._n_substeps, diverged)
+    else:
+      setpoints = torch.from_numpy(checked_action(
+          action, self.batch_size, self._action_low, self._action_high,
+          "c in m/s^2 and 3 body-rate setpoints in rad/s"))
+      thrust, rates_setpoint = setpoints[:, :1], setpoints[:, 1:]
+      rates = self._sensor_columns["drone", "body_rates"]
+      for _ in range(self._n_substeps):
+        measured = torch.from_numpy(np.array(self._sensordata[:, rates]))
+        self._ctrl[:] = self._rate_law.rotor_thrusts(
+            thrust, self._rate_law.torque(rates_setpoint, measured)).numpy()
+        self._advance(1, diverged)
     self._step_count += 1
 
     diverged |= self._newly_diverged()
@@ -208,6 +231,14 @@ class BatchedGateEnv(EnvBase):
     out.set("reward", torch.zeros((self.num_envs, 1), dtype=self._dtype,
                                   device=self.device))
     return out
+
+  def _advance(self, nstep, diverged):
+    """Steps every simulation `nstep` substeps; marks those MuJoCo raised in."""
+    try:
+      self._batch.step(nstep=nstep, stage=_VEL)
+    except mujoco.batch.SimulationError as error:
+      # They kept their previous state; the others ran to completion.
+      diverged[error.ids] = True
 
   def _divergence_warnings(self):
     return self._batch.warning[:, _DIVERGENCE_WARNINGS, 1].sum(axis=1)

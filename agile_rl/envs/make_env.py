@@ -10,14 +10,17 @@ from agile_rl.transforms.rewards import make_reward
 
 
 def make_env(num_envs, num_workers=1, reward="sync", ranges="train", seed=None,
-             training=True, controller=None, **base_kwargs):
+             training=True, controller=None, rate_loop="control",
+             **base_kwargs):
   """The swinging-gate task as the policy sees it.
 
   Args:
     num_envs, num_workers, ranges, seed, training, **base_kwargs: as
       `make_base_env`.
     reward: the thesis's reward function, "target", "sparse" or "sync".
-    controller: a `CTBRController` (None: the default one).
+    controller: a `CTBRController` (None: the default one, with `rate_loop`).
+    rate_loop: "control" (the rate law once per control step, 60 Hz) or
+      "physics" (at every physics substep, inside the base env).
 
   Returns:
     ``TransformedEnv(make_base_env(...), Compose(CTBRController,
@@ -26,9 +29,12 @@ def make_env(num_envs, num_workers=1, reward="sync", ranges="train", seed=None,
     [-1, 1]^4 (collective thrust, roll, pitch, yaw rate; see CTBRController).
     The raw keys, ``("reward_terms", NAME)`` and ``"episode"`` stay available.
   """
-  rewards = make_reward(reward)  # a bad name fails before any env is built
+  # bad names fail here, before any env is built
+  rewards = make_reward(reward)
+  controller = controller or CTBRController(rate_loop=rate_loop)
+  if controller.rate_loop == "physics":
+    base_kwargs["rate_law"] = controller.law
   base = make_base_env(num_envs, num_workers, ranges=ranges, seed=seed,
                        training=training, **base_kwargs)
   return TransformedEnv(base, Compose(
-      controller or CTBRController(), GateObservation(), rewards,
-      EpisodeStats()))
+      controller, GateObservation(), rewards, EpisodeStats()))

@@ -35,8 +35,9 @@ UNITS = {key: unit for key, (_, _, unit) in RAW_KEYS.items()}
 UNITS["action"] = ACTION_UNITS
 
 
-def make_specs(batch_size, dtype):
-  """(observation, action, reward, done) specs for a batch shape."""
+def make_specs(batch_size, dtype, action_low=0.0, action_high=MAX_ROTOR_THRUST):
+  """(observation, action, reward, done) specs for a batch shape; the action's
+  bounds default to the rotor thrusts' [N]."""
   batch_size = torch.Size(batch_size)
   groups = {}
   for (group, name), (_, size, _) in RAW_KEYS.items():
@@ -45,8 +46,10 @@ def make_specs(batch_size, dtype):
   observation = Composite(
       {group: Composite(leaves, shape=batch_size)
        for group, leaves in groups.items()}, shape=batch_size)
-  action = Bounded(low=0.0, high=MAX_ROTOR_THRUST,
-                   shape=(*batch_size, NUM_ROTORS), dtype=dtype)
+  shape = (*batch_size, NUM_ROTORS)
+  action = Bounded(low=torch.as_tensor(action_low, dtype=dtype).expand(shape),
+                   high=torch.as_tensor(action_high, dtype=dtype).expand(shape),
+                   shape=shape, dtype=dtype)
   reward = Unbounded(shape=(*batch_size, 1), dtype=dtype)
   flag = Categorical(2, shape=(*batch_size, 1), dtype=torch.bool)
   done = Composite(done=flag, terminated=flag.clone(), truncated=flag.clone(),
@@ -54,8 +57,8 @@ def make_specs(batch_size, dtype):
   return observation, action, reward, done
 
 
-def rotor_thrusts(action, batch_size):
-  """The action tensor as float64 rotor thrusts [N] for MuJoCo, clipped.
+def checked_action(action, batch_size, low, high, what):
+  """The action tensor as float64 numpy, clipped to [low, high].
 
   Raises:
     ValueError: the action's shape is not batch_size + (4,) or it holds a
@@ -65,10 +68,16 @@ def rotor_thrusts(action, batch_size):
   if tuple(action.shape) != expected:
     raise ValueError(
         f"action has shape {tuple(action.shape)}; allowed: {expected} "
-        f"(batch shape + 4 rotor thrusts in N)")
-  thrust = action.detach().to("cpu", torch.float64).numpy()
-  if not np.isfinite(thrust).all():
-    raise ValueError(
-        "action holds a non-finite value; allowed values: finite rotor "
-        f"thrusts in N (clipped to [0, {MAX_ROTOR_THRUST}])")
-  return np.clip(thrust, 0.0, MAX_ROTOR_THRUST)
+        f"(batch shape + {what})")
+  values = action.detach().to("cpu", torch.float64).numpy()
+  if not np.isfinite(values).all():
+    raise ValueError(f"action holds a non-finite value; allowed values: "
+                     f"finite {what} (clipped to [{low}, {high}])")
+  return np.clip(values, low, high)
+
+
+def rotor_thrusts(action, batch_size):
+  """The action tensor as float64 rotor thrusts [N] for MuJoCo, clipped to
+  [0, MAX_ROTOR_THRUST]; ValueError as `checked_action`."""
+  return checked_action(action, batch_size, 0.0, MAX_ROTOR_THRUST,
+                        "4 rotor thrusts in N")

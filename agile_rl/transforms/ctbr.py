@@ -21,8 +21,14 @@ How dw/dt is evaluated ("derivative"):
     z = -D (the product of the roots of z^2 - (1 - dt P - D) z - D), so SPEC's
     D = 1 oscillates with growing amplitude at any sampling rate; use it with
     D < 1.
-The rate loop runs once per control step (60 Hz), as the thesis's policy
-step, with the rotor thrusts held over the physics substeps.
+Where the rate loop runs ("rate_loop"):
+  "control" (default): once per control step (60 Hz), the policy's rate, with
+    the rotor thrusts held over the 4 physics substeps; the base env's action
+    stays the four rotor thrusts, so any base env works.
+  "physics": at every physics substep (240 Hz) on the substep's gyro reading,
+    inside `BatchedGateEnv(rate_law=...)`, whose action is then (c, w_des);
+    `make_env(..., rate_loop="physics")` builds that pairing. Implicit
+    derivative only.
 
 Saturation keeps the collective thrust and scales the torque vector down (all
 three axes by one factor, so its direction is kept) until every rotor lies in
@@ -48,20 +54,18 @@ D_GAINS = (1.0, 1.0, 1.0)
 """Derivative rate gains of eq. 3.1 [-]."""
 PREVIOUS_RATES_KEY = ("controller", "previous_body_rates")
 _DERIVATIVES = ("implicit", "backward")
+_RATE_LOOPS = ("control", "physics")
 
 
-class CTBRController(Transform):
-  """Maps the policy's ``"action"`` in [-1, 1]^4 to the base env's rotor thrusts [N].
+class RateLaw:
+  """Eq. 3.1 and the rotor map on plain tensors (any batch shape, any float dtype).
 
   Args:
     c_max: collective thrust [m/s^2] at a0 = 1 (a0 = -1 is zero thrust).
     omega_max: (roll, pitch, yaw) rate setpoints [rad/s] at a = 1.
     p_gains, d_gains: diagonal gains P [1/s] and D [-] of eq. 3.1.
     derivative: "implicit" or "backward", see the module docstring.
-    dt: control period [s] for the backward difference.
-
-  Reads ``("drone", "body_rates")`` (gyro, rad/s, body frame) of the current
-  step, the raw reading. Attributes ``c_max`` and ``omega_max`` hold the maps.
+    dt: period [s] of the backward difference.
   """
 
   def __init__(self, c_max=C_MAX, omega_max=OMEGA_MAX, p_gains=P_GAINS,
@@ -72,21 +76,14 @@ class CTBRController(Transform):
     if not 0 < c_max <= C_MAX:
       raise ValueError(f"c_max={c_max}; allowed values: (0, {C_MAX:.4g}] m/s^2 "
                        "(four rotors at full thrust)")
-    super().__init__(in_keys=[], out_keys=[], in_keys_inv=["action"],
-                     out_keys_inv=["action"])
     self.c_max = float(c_max)
     self.derivative = derivative
     self.dt = float(dt)
-    self._base_dtype = None  # the base env's action dtype, read from its spec
-    self.register_buffer("omega_max", torch.as_tensor(omega_max, dtype=torch.float64))
-    self.register_buffer("p_gains", torch.as_tensor(p_gains, dtype=torch.float64))
-    self.register_buffer("d_gains", torch.as_tensor(d_gains, dtype=torch.float64))
-    self.register_buffer("inertia", torch.as_tensor(cf.INERTIA))
-    allocation = torch.as_tensor(cf.ALLOCATION)
-    self.register_buffer("allocation", allocation)
-    self.register_buffer("rotor_map", torch.linalg.inv(allocation))
-
-  # --- the control law, usable on plain tensors ----------------------------
+    self.omega_max = torch.as_tensor(omega_max, dtype=torch.float64)
+    self.p_gains = torch.as_tensor(p_gains, dtype=torch.float64)
+    self.d_gains = torch.as_tensor(d_gains, dtype=torch.float64)
+    self.inertia = torch.as_tensor(cf.INERTIA)
+    self.rotor_map = torch.linalg.inv(torch.as_tensor(cf.ALLOCATION))
 
   def setpoints(self, action):
     """(c [m/s^2], w_des [rad/s]) of a policy action in [-1, 1]^4 (clipped)."""
@@ -96,7 +93,7 @@ class CTBRController(Transform):
 
   def torque(self, rates_setpoint, rates, previous_rates=None):
     """Body torque [N m] of eq. 3.1 for measured `rates` [rad/s]; the
-    backward difference needs the previous control step's `previous_rates`."""
+    backward difference needs the previous period's `previous_rates`."""
     dtype = rates.dtype
     J, P, D = (b.to(dtype) for b in (self.inertia, self.p_gains, self.d_gains))
     gyroscopic = torch.linalg.cross(rates, J * rates)
@@ -120,17 +117,61 @@ class CTBRController(Transform):
     scale = scale.amin(dim=-1, keepdim=True).clamp(0.0, 1.0)
     return (collective + scale * differential).clamp(0.0, cf.MAX_ROTOR_THRUST)
 
+
+class CTBRController(Transform):
+  """Maps the policy's ``"action"`` in [-1, 1]^4 to the base env's action.
+
+  Args:
+    rate_loop: "control" (the base env's action: rotor thrusts [N]) or
+      "physics" (the base env's action: c [m/s^2] and w_des [rad/s]; the base
+      env runs `law` at every substep).
+    **law_kwargs: for `RateLaw` (c_max, omega_max, p_gains, d_gains,
+      derivative, dt); or `law=` a `RateLaw`.
+
+  Reads ``("drone", "body_rates")`` (gyro, rad/s, body frame) of the current
+  step, the raw reading. Attributes ``c_max`` and ``omega_max`` hold the maps.
+  """
+
+  def __init__(self, rate_loop="control", law=None, **law_kwargs):
+    if rate_loop not in _RATE_LOOPS:
+      raise ValueError(f"rate_loop={rate_loop!r}; allowed values: "
+                       f"{', '.join(map(repr, _RATE_LOOPS))}")
+    law = law or RateLaw(**law_kwargs)
+    if rate_loop == "physics" and law.derivative != "implicit":
+      raise ValueError("rate_loop='physics' needs derivative='implicit'")
+    super().__init__(in_keys=[], out_keys=[], in_keys_inv=["action"],
+                     out_keys_inv=["action"])
+    self.law = law
+    self.rate_loop = rate_loop
+    self._base_dtype = None  # the base env's action dtype, read from its spec
+
+  c_max = property(lambda self: self.law.c_max)
+  omega_max = property(lambda self: self.law.omega_max)
+  derivative = property(lambda self: self.law.derivative)
+
+  def setpoints(self, action):
+    return self.law.setpoints(action)
+
+  def torque(self, rates_setpoint, rates, previous_rates=None):
+    return self.law.torque(rates_setpoint, rates, previous_rates)
+
+  def rotor_thrusts(self, thrust, torque):
+    return self.law.rotor_thrusts(thrust, torque)
+
   # --- TorchRL -----------------------------------------------------------------
 
   def _inv_call(self, tensordict):
     action = tensordict.get("action")
     rates = tensordict.get(("drone", "body_rates"))
-    thrust, rates_setpoint = self.setpoints(action.to(rates.dtype))
-    previous = (tensordict.get(PREVIOUS_RATES_KEY)
-                if self.derivative == "backward" else None)
-    torque = self.torque(rates_setpoint, rates, previous)
-    tensordict.set("action", self.rotor_thrusts(thrust, torque).to(
-        self._base_dtype or rates.dtype))
+    thrust, rates_setpoint = self.law.setpoints(action.to(rates.dtype))
+    if self.rate_loop == "physics":
+      base_action = torch.cat([thrust, rates_setpoint], dim=-1)
+    else:
+      previous = (tensordict.get(PREVIOUS_RATES_KEY)
+                  if self.derivative == "backward" else None)
+      torque = self.law.torque(rates_setpoint, rates, previous)
+      base_action = self.law.rotor_thrusts(thrust, torque)
+    tensordict.set("action", base_action.to(self._base_dtype or rates.dtype))
     return tensordict
 
   def _step(self, tensordict, next_tensordict):
