@@ -17,10 +17,10 @@ How dw/dt is evaluated ("derivative"):
     and pitch, 0.2 s for yaw.
   "backward": the literal sampled form, dw/dt = (w_t - w_{t-1}) / dt from the
     previous control step's measured rates, kept in the tensordict under
-    ``("controller", "previous_body_rates")``. Its closed loop has a pole at
-    z = -D (the product of the roots of z^2 - (1 - dt P - D) z - D), so SPEC's
-    D = 1 oscillates with growing amplitude at any sampling rate; use it with
-    D < 1.
+    ``("controller", "previous_body_rates")``. Its closed-loop poles, the
+    roots of z^2 - (1 - dt P - D) z - D, multiply to -D: with SPEC's D = 1 one
+    lies outside the unit circle (z = -1.23 at 60 Hz for P = 25), so the rate
+    oscillates with growing amplitude at any sampling rate; use it with D < 1.
 Where the rate loop runs ("rate_loop"):
   "control" (default): once per control step (60 Hz), the policy's rate, with
     the rotor thrusts held over the 4 physics substeps; the base env's action
