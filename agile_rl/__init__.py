@@ -6,3 +6,9 @@ import os
 # cannot start; EGL renders headless. Users may set MUJOCO_GL themselves.
 if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
   os.environ["MUJOCO_GL"] = "egl"
+
+# After MUJOCO_GL; envs first: the transforms and objectives build on it.
+from agile_rl import envs  # noqa: E402
+from agile_rl.objectives.policy import load_policy  # noqa: E402
+
+__all__ = ["load_policy"]

@@ -1,0 +1,77 @@
+"""Checkpoints of a PPO run: data only (torch.load(weights_only=True)), written atomically."""
+
+import os
+import pickle
+import tempfile
+import zipfile
+
+import torch
+
+FORMAT = "agile_rl.ppo/1"
+REQUIRED = ("format", "config", "actor", "critic", "optimizer", "iteration",
+            "frames", "lr", "torch_rng")
+# Config fields a checkpoint's networks depend on: resuming with others fails.
+ARCHITECTURE = ("actor_hidden", "critic_hidden", "distribution",
+                "normalize_observations")
+
+
+def save_checkpoint(path, state):
+  """Writes `state` (a dict of tensors, numbers, strings, lists and dicts) to
+  `path` through a temporary file in the same folder and a rename, so a crash
+  mid-write leaves the previous checkpoint intact."""
+  folder = os.path.dirname(os.path.abspath(path))
+  os.makedirs(folder, exist_ok=True)
+  handle, temporary = tempfile.mkstemp(dir=folder, suffix=".tmp")
+  try:
+    with os.fdopen(handle, "wb") as file:
+      torch.save(dict(state, format=FORMAT), file)
+    os.replace(temporary, path)
+  except BaseException:
+    if os.path.exists(temporary):
+      os.remove(temporary)
+    raise
+
+
+def load_checkpoint(path, config=None):
+  """Reads a checkpoint written by `save_checkpoint`.
+
+  Args:
+    path: the file.
+    config: a `PPOConfig` to resume with, or None; its architecture fields
+      must match the checkpoint's.
+
+  Raises:
+    FileNotFoundError: no such file.
+    ValueError: a truncated or corrupt file, not an agile_rl checkpoint, or a
+      checkpoint of another architecture than `config`; the message names the
+      file and the mismatch.
+  """
+  path = os.fspath(path)
+  if not os.path.isfile(path):
+    raise FileNotFoundError(f"checkpoint {path!r} does not exist")
+  try:
+    state = torch.load(path, map_location="cpu", weights_only=True)
+  except (RuntimeError, EOFError, OSError, pickle.UnpicklingError,
+          zipfile.BadZipFile, ValueError) as error:
+    raise ValueError(f"checkpoint {path!r} is truncated or corrupt "
+                     f"({type(error).__name__}: {error})") from None
+  if not isinstance(state, dict) or state.get("format") != FORMAT:
+    found = state.get("format") if isinstance(state, dict) else type(state).__name__
+    raise ValueError(f"checkpoint {path!r} is not an agile_rl PPO checkpoint "
+                     f"(format {found!r}, expected {FORMAT!r})")
+  missing = [key for key in REQUIRED if key not in state]
+  if missing:
+    raise ValueError(f"checkpoint {path!r} lacks {', '.join(missing)}")
+  if config is not None:
+    mine = config.to_dict()
+    differ = [f"{name}: checkpoint {state['config'].get(name)!r}, "
+              f"config {mine[name]!r}" for name in ARCHITECTURE
+              if _same(state["config"].get(name)) != _same(mine[name])]
+    if differ:
+      raise ValueError(f"checkpoint {path!r} was trained with another "
+                       f"architecture: {'; '.join(differ)}")
+  return state
+
+
+def _same(value):
+  return tuple(value) if isinstance(value, (list, tuple)) else value

@@ -1,0 +1,116 @@
+"""The PPO configuration: the thesis's numbers (SPEC section 7) and every choice
+it leaves open, each with its reason."""
+
+import dataclasses
+import typing
+
+
+@dataclasses.dataclass
+class PPOConfig:
+  # --- task -------------------------------------------------------------------
+  reward: str = "sync"
+  """Reward function: "target", "sparse" or "sync" (thesis section 3.3)."""
+  ranges: str = "train"
+  """Start ranges of training: "train" or "test"."""
+  seed: int = 0
+  """Seed of the envs, the networks and the minibatch order."""
+
+  # --- data ---------------------------------------------------------------------
+  num_envs: int = 1024
+  """Simulations: one process, MuJoCo's thread pool; fastest here (README, Performance)."""
+  num_workers: int = 1
+  """ParallelEnv workers: 1 on a small machine; more only with many cores."""
+  horizon: int = 32
+  """Control steps per env per iteration: 1024 x 32 = 32768 samples a batch (the
+  thesis's 16 steps would halve that with 4x fewer envs than its 4096), and a
+  longer stretch of each 700-step episode for GAE before bootstrapping."""
+  total_frames: int = 65_536_000
+  """Env steps of the thesis's budget: 1000 iterations x 4096 envs x 16 steps."""
+
+  # --- networks -------------------------------------------------------------
+  actor_hidden: typing.Tuple[int, ...] = (256, 256, 128)
+  """Hidden layers of the actor (thesis section 3.2.1)."""
+  critic_hidden: typing.Tuple[int, ...] = (256, 256, 128)
+  """Hidden layers of the critic, a separate MLP (thesis section 3.2.1)."""
+  distribution: str = "tanh_normal"
+  """"tanh_normal" keeps actions in [-1, 1] with exact log-probabilities;
+  "normal" is rl-games' Gaussian whose samples the controller clips."""
+  initial_log_std: float = -0.5
+  """Initial log standard deviation of the actions (std 0.61 of a [-1, 1] range)."""
+
+  # --- PPO ------------------------------------------------------------------
+  gamma: float = 0.99
+  """Discount (thesis table 3.4): a horizon of ~100 steps, 1.7 s."""
+  lmbda: float = 0.95
+  """GAE lambda: rl-games' default tau."""
+  clip_epsilon: float = 0.2
+  """Importance-ratio clip (thesis table 3.4)."""
+  entropy_coeff: float = 0.0
+  """No entropy bonus (thesis table 3.4)."""
+  critic_coeff: float = 1.0
+  """Weight of the value loss; actor and critic share no parameters, so it only
+  scales the critic's gradient, which clipping bounds anyway."""
+  epochs: int = 5
+  """Passes over each batch: rl-games' default mini-epochs."""
+  minibatch_size: int = 8192
+  """Samples per gradient step: 4 steps an epoch of a 32768 batch."""
+  lr: float = 1e-3
+  """Initial learning rate (thesis table 3.4)."""
+  kl_target: float = 0.008
+  """rl-games' adaptive schedule: the rate divides by 1.5 when an iteration's
+  KL exceeds twice this and multiplies by 1.5 below half of it; 0 keeps it fixed."""
+  max_grad_norm: float = 1.0
+  """Gradient clipping: guards the first iterations, when advantages are large."""
+  normalize_advantage: bool = True
+  """Per-minibatch advantage normalisation, as rl-games."""
+  normalize_observations: bool = True
+  """Running mean/std of the observation (rl-games' normalize_input); positions
+  of metres and rates of rad/s would otherwise differ in scale tenfold."""
+
+  # --- evaluation, logging, checkpoints -------------------------------------------
+  eval_every: int = 50
+  """Iterations between deterministic evaluations (0: never)."""
+  eval_episodes: int = 256
+  """Episodes of each evaluation, on the train ranges, one per simulation."""
+  checkpoint_every: int = 50
+  """Iterations between checkpoints (also at the end and on Ctrl-C / SIGTERM)."""
+  logger: str = "wandb"
+  """"wandb" (offline unless WANDB_MODE says otherwise) or "csv"."""
+  run_dir: str = "runs"
+  """Where runs write their logs and checkpoints."""
+  run_name: str = ""
+  """Name of the run; empty: the recipe's name, the reward and the seed."""
+
+  def __post_init__(self):
+    from agile_rl.transforms.rewards import REWARDS
+    from agile_rl.envs.initial_state import RANGES
+    from agile_rl.objectives.networks import DISTRIBUTIONS
+    choices = {"reward": tuple(REWARDS), "ranges": tuple(RANGES),
+               "distribution": DISTRIBUTIONS, "logger": ("wandb", "csv")}
+    for name, allowed in choices.items():
+      if getattr(self, name) not in allowed:
+        raise ValueError(f"{name}={getattr(self, name)!r}; allowed values: "
+                         f"{', '.join(map(repr, allowed))}")
+    positive = ("num_envs", "num_workers", "horizon", "total_frames", "epochs",
+                "minibatch_size", "eval_episodes")
+    for name in positive:
+      if int(getattr(self, name)) < 1:
+        raise ValueError(f"{name}={getattr(self, name)!r}; allowed values: "
+                         "integers >= 1")
+    if self.num_envs % self.num_workers:
+      raise ValueError(f"num_envs={self.num_envs} is not divisible by "
+                       f"num_workers={self.num_workers}")
+    if self.frames_per_batch % self.minibatch_size:
+      raise ValueError(
+          f"minibatch_size={self.minibatch_size} does not divide the batch of "
+          f"num_envs x horizon = {self.frames_per_batch} samples")
+    for name in ("lr", "gamma", "lmbda", "clip_epsilon"):
+      if not 0 < getattr(self, name) <= 1:
+        raise ValueError(f"{name}={getattr(self, name)!r}; allowed values: (0, 1]")
+
+  @property
+  def frames_per_batch(self):
+    return self.num_envs * self.horizon
+
+  def to_dict(self):
+    return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}

@@ -1,0 +1,112 @@
+"""Actor and critic networks over the 19-number observation, with running normalisation."""
+
+import torch
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torch import nn
+from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
+from torchrl.modules.distributions import IndependentNormal
+
+from agile_rl.transforms.observation import OBSERVATION_SIZE
+
+ACTION_SIZE = 4
+DISTRIBUTIONS = ("tanh_normal", "normal")
+
+
+class RunningNorm(nn.Module):
+  """Normalises inputs by running mean and variance, clipped to +-`clip`.
+
+  The statistics are buffers updated in place (`update`), so every module
+  that holds them, a loss included, sees the same values.
+  """
+
+  def __init__(self, size, clip=5.0, eps=1e-6):
+    super().__init__()
+    self.clip = float(clip)
+    self.eps = float(eps)
+    self.register_buffer("mean", torch.zeros(size))
+    self.register_buffer("var", torch.ones(size))
+    self.register_buffer("count", torch.tensor(0.0))
+
+  @torch.no_grad()
+  def update(self, x):
+    """Adds a batch (..., size) to the statistics (Chan et al.'s parallel update)."""
+    x = x.reshape(-1, x.shape[-1]).to(self.mean.dtype)
+    n = x.shape[0]
+    if n == 0:
+      return
+    batch_mean = x.mean(0)
+    batch_var = x.var(0, unbiased=False)
+    total = self.count + n
+    delta = batch_mean - self.mean
+    m2 = self.var * self.count + batch_var * n + delta ** 2 * self.count * n / total
+    self.mean.add_(delta * n / total)
+    self.var.copy_(m2 / total)
+    self.count.copy_(total)
+
+  def forward(self, x):
+    normalised = (x - self.mean) / torch.sqrt(self.var + self.eps)
+    return normalised.clamp(-self.clip, self.clip)
+
+
+class GaussianHead(nn.Module):
+  """MLP to the mean of the action distribution; a learned, state-independent
+  log standard deviation gives the scale."""
+
+  def __init__(self, norm, hidden, activation, initial_log_std):
+    super().__init__()
+    self.norm = norm
+    self.mlp = MLP(in_features=OBSERVATION_SIZE, out_features=ACTION_SIZE,
+                   num_cells=list(hidden), activation_class=activation)
+    self.log_std = nn.Parameter(torch.full((ACTION_SIZE,), float(initial_log_std)))
+    # A small last layer: the first policy acts near the mean action (hover-ish).
+    last = self.mlp[-1]
+    nn.init.uniform_(last.weight, -1e-3, 1e-3)
+    nn.init.zeros_(last.bias)
+
+  def forward(self, observation):
+    loc = self.mlp(self.norm(observation))
+    scale = self.log_std.exp().expand_as(loc)
+    return loc, scale
+
+
+class CriticBody(nn.Module):
+  def __init__(self, norm, hidden, activation):
+    super().__init__()
+    self.norm = norm
+    self.mlp = MLP(in_features=OBSERVATION_SIZE, out_features=1,
+                   num_cells=list(hidden), activation_class=activation)
+
+  def forward(self, observation):
+    return self.mlp(self.norm(observation))
+
+
+def make_actor_critic(actor_hidden=(256, 256, 128), critic_hidden=(256, 256, 128),
+                      activation=nn.ELU, distribution="tanh_normal",
+                      initial_log_std=-0.5):
+  """(actor, critic, observation norm).
+
+  The actor maps ``"observation"`` to ``"action"`` in [-1, 1]^4 and its
+  ``"action_log_prob"``; the critic maps it to ``"state_value"``. Both share
+  one `RunningNorm`. ``distribution``: "tanh_normal" (squashed: actions stay in
+  bounds and log-probabilities are those of the actions taken) or "normal"
+  (rl-games style: the env clips the action; log-probabilities are of the
+  unclipped sample).
+  """
+  if distribution not in DISTRIBUTIONS:
+    raise ValueError(f"distribution={distribution!r}; allowed values: "
+                     f"{', '.join(map(repr, DISTRIBUTIONS))}")
+  norm = RunningNorm(OBSERVATION_SIZE)
+  head = TensorDictModule(GaussianHead(norm, actor_hidden, activation,
+                                       initial_log_std),
+                          in_keys=["observation"], out_keys=["loc", "scale"])
+  if distribution == "tanh_normal":
+    dist_class, dist_kwargs = TanhNormal, {"low": -1.0, "high": 1.0}
+  else:
+    dist_class, dist_kwargs = IndependentNormal, {}
+  actor = ProbabilisticActor(
+      head, in_keys=["loc", "scale"], out_keys=["action"],
+      distribution_class=dist_class, distribution_kwargs=dist_kwargs,
+      return_log_prob=True)
+  critic = ValueOperator(CriticBody(norm, critic_hidden, activation),
+                         in_keys=["observation"])
+  return actor, critic, norm

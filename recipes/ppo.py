@@ -1,0 +1,292 @@
+"""PPO on the swinging-gate task: the training loop shared by the reward recipes.
+
+    python recipes/ppo_sync.py                 # the thesis's sync reward
+    python recipes/ppo_sync.py --help          # every option
+    python recipes/ppo_sync.py --resume runs/ppo_sync_0/checkpoint.pt
+
+Read top to bottom: options -> envs and networks -> PPO loss and GAE ->
+(resume) -> loop: collect, GAE, minibatch epochs, learning-rate schedule,
+observation statistics, logging, evaluation, checkpoints.
+"""
+
+import argparse
+import dataclasses
+import os
+import signal
+import sys
+import time
+
+import numpy as np
+import torch
+import tqdm
+from torchrl.collectors import Collector
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+from torchrl.objectives import ClipPPOLoss
+from torchrl.objectives.value import GAE
+from torchrl.record.loggers import CSVLogger, WandbLogger
+
+from agile_rl.envs import make_env
+from agile_rl.envs.termination import MAX_EPISODE_STEPS
+from agile_rl.objectives.checkpoint import load_checkpoint, save_checkpoint
+from agile_rl.objectives.config import PPOConfig
+from agile_rl.objectives.networks import GaussianHead, make_actor_critic
+from agile_rl.objectives.policy import DeterministicPolicy
+from agile_rl.transforms.episode import CRASHED, NOT_PASSED, SUCCESS
+
+
+def parse_args(recipe, argv=None, **defaults):
+  """A `PPOConfig` from the command line: one --flag per field, with its doc."""
+  parser = argparse.ArgumentParser(prog=f"python recipes/{recipe}.py",
+                                   description=__doc__.splitlines()[0])
+  docs = _field_docs()
+  for field in dataclasses.fields(PPOConfig):
+    default = defaults.get(field.name, field.default)
+    flag = "--" + field.name.replace("_", "-")
+    if isinstance(default, bool):
+      parser.add_argument(flag, type=_boolean, default=default, metavar="BOOL",
+                          help=f"{docs.get(field.name, '')} (default {default})")
+    elif isinstance(default, tuple):
+      parser.add_argument(flag, type=int, nargs="+", default=list(default),
+                          help=f"{docs.get(field.name, '')} (default {default})")
+    else:
+      parser.add_argument(flag, type=type(default), default=default,
+                          help=f"{docs.get(field.name, '')} (default {default!r})")
+  parser.add_argument("--resume", default=None, metavar="PATH",
+                      help="continue the run of this checkpoint")
+  args = vars(parser.parse_args(argv))
+  resume = args.pop("resume")
+  args = {k: tuple(v) if isinstance(v, list) else v for k, v in args.items()}
+  try:
+    config = PPOConfig(**args)
+  except ValueError as error:
+    parser.error(str(error))
+  return config, resume
+
+
+def train(config, resume=None, recipe="ppo"):
+  """Trains PPO with `config`; returns the run's folder."""
+  run_name = config.run_name or f"ppo_{config.reward}_s{config.seed}"
+  run_dir = os.path.join(config.run_dir, run_name)
+  os.makedirs(run_dir, exist_ok=True)
+  torch.manual_seed(config.seed)
+  np.random.seed(config.seed)
+
+  # --- envs and networks -----------------------------------------------------
+  env = make_env(config.num_envs, config.num_workers, reward=config.reward,
+                 ranges=config.ranges, seed=config.seed)
+  # Evaluation: a separate env, both start parts redrawn every episode.
+  eval_env = make_env(config.eval_episodes, 1, reward=config.reward,
+                      ranges=config.ranges, seed=config.seed + 1,
+                      training=False)
+  actor, critic, observation_norm = make_actor_critic(
+      config.actor_hidden, config.critic_hidden,
+      distribution=config.distribution, initial_log_std=config.initial_log_std)
+  action_head = next(m for m in actor.modules() if isinstance(m, GaussianHead))
+
+  # --- PPO loss and GAE ------------------------------------------------------
+  loss_module = ClipPPOLoss(
+      actor, critic, clip_epsilon=config.clip_epsilon,
+      entropy_bonus=config.entropy_coeff > 0,
+      entropy_coeff=config.entropy_coeff or None,
+      critic_coeff=config.critic_coeff, loss_critic_type="l2",
+      normalize_advantage=config.normalize_advantage)
+  # GAE bootstraps through truncations ("truncated": 700 steps) and not
+  # through crashes ("terminated").
+  advantage = GAE(gamma=config.gamma, lmbda=config.lmbda, value_network=critic,
+                  average_gae=False)
+  optimizer = torch.optim.Adam(loss_module.parameters(), lr=config.lr)
+  lr = config.lr
+  iteration = frames = 0
+  best_success = -1.0
+
+  if resume:
+    state = load_checkpoint(resume, config)
+    actor.load_state_dict(state["actor"])
+    critic.load_state_dict(state["critic"])
+    optimizer.load_state_dict(state["optimizer"])
+    iteration, frames, lr = state["iteration"], state["frames"], state["lr"]
+    best_success = state.get("best_success", -1.0)
+    torch.set_rng_state(state["torch_rng"])
+
+  def checkpoint(path):
+    save_checkpoint(path, {
+        "config": config.to_dict(), "actor": actor.state_dict(),
+        "critic": critic.state_dict(), "optimizer": optimizer.state_dict(),
+        "iteration": iteration, "frames": frames, "lr": lr,
+        "best_success": best_success, "torch_rng": torch.get_rng_state()})
+
+  # --- logging ------------------------------------------------------------------
+  if config.logger == "wandb":
+    os.environ.setdefault("WANDB_MODE", "offline")  # no account, no network
+    logger = WandbLogger(exp_name=run_name, save_dir=run_dir,
+                         project="agile_rl", offline=os.environ["WANDB_MODE"] == "offline",
+                         config=config.to_dict(), resume="allow" if resume else None)
+  else:
+    logger = CSVLogger(exp_name=run_name, log_dir=config.run_dir)
+  # Always a csv beside it, for plots without wandb.
+  csv = CSVLogger(exp_name=run_name, log_dir=config.run_dir) \
+      if config.logger != "csv" else None
+
+  def log(values, step):
+    for name, value in values.items():
+      logger.log_scalar(name, value, step=step)
+      if csv is not None:
+        csv.log_scalar(name, value, step=step)
+
+  # Ctrl-C and SIGTERM end the loop after the current iteration, with a checkpoint.
+  stop = {"requested": False}
+  def request_stop(signum, frame):
+    stop["requested"] = True
+  previous_handlers = {s: signal.signal(s, request_stop)
+                       for s in (signal.SIGINT, signal.SIGTERM)}
+
+  collector = Collector(env, actor, frames_per_batch=config.frames_per_batch,
+                        total_frames=max(config.total_frames - frames, 1),
+                        exploration_type=ExplorationType.RANDOM,
+                        auto_register_policy_transforms=False)
+  progress = tqdm.tqdm(total=config.total_frames, initial=frames, unit="frames",
+                       dynamic_ncols=True)
+  checkpoint_path = os.path.join(run_dir, "checkpoint.pt")
+  start = time.perf_counter()
+  try:
+    for batch in collector:
+      iteration += 1
+      frames += batch.numel()
+      collected = time.perf_counter()
+
+      # --- GAE, then minibatch epochs --------------------------------------
+      with torch.no_grad():
+        advantage(batch)
+      data = batch.reshape(-1)
+      kls, losses = [], {"objective": [], "critic": []}
+      for _ in range(config.epochs):
+        for index in torch.randperm(data.numel()).split(config.minibatch_size):
+          out = loss_module(data[index])
+          total = out["loss_objective"] + out["loss_critic"]
+          if "loss_entropy" in out.keys():
+            total = total + out["loss_entropy"]
+          optimizer.zero_grad()
+          total.backward()
+          torch.nn.utils.clip_grad_norm_(loss_module.parameters(),
+                                         config.max_grad_norm)
+          optimizer.step()
+          kls.append(out["kl_approx"].item())
+          losses["objective"].append(out["loss_objective"].item())
+          losses["critic"].append(out["loss_critic"].item())
+      kl = float(np.mean(kls))
+      # rl-games' adaptive learning rate
+      if config.kl_target > 0:
+        if kl > 2 * config.kl_target:
+          lr = max(lr / 1.5, 1e-6)
+        elif kl < config.kl_target / 2:
+          lr = min(lr * 1.5, 1e-2)
+        for group in optimizer.param_groups:
+          group["lr"] = lr
+      # Observation statistics change the policy, so they move after the
+      # update (in place): the next batch is collected and trained with the
+      # same statistics, and its first minibatch starts at KL ~ 0.
+      if config.normalize_observations:
+        observation_norm.update(batch["observation"])
+      updated = time.perf_counter()
+
+      # --- logging -------------------------------------------------------------
+      ended = batch["next", "done"].squeeze(-1)
+      outcome = batch["next", "episode", "outcome"].squeeze(-1)[ended]
+      values = {
+          "train/env_steps_per_s": batch.numel() / (updated - start),
+          "train/update_share": (updated - collected) / (updated - start),
+          "train/kl": kl, "train/kl_first_minibatch": kls[0],
+          "train/lr": lr, "train/loss_objective": float(np.mean(losses["objective"])),
+          "train/loss_critic": float(np.mean(losses["critic"])),
+          # entropy of the Gaussian before squashing [nats]: 4 log-stds + const
+          "train/entropy": (action_head.log_std.sum()
+                            + 2 * np.log(2 * np.pi * np.e)).item(),
+          "train/action_std": action_head.log_std.exp().mean().item(),
+          "train/reward": batch["next", "reward"].mean().item(),
+          "train/episodes_ended": int(ended.sum()),
+      }
+      for name in batch["next", "reward_terms"].keys():
+        values[f"train/reward_{name}"] = batch["next", "reward_terms", name].mean().item()
+      if ended.any():
+        values.update({
+            "train/success_rate": (outcome == SUCCESS).float().mean().item(),
+            "train/crashed_rate": (outcome == CRASHED).float().mean().item(),
+            "train/not_passed_rate": (outcome == NOT_PASSED).float().mean().item(),
+            "train/episode_return": batch["next", "episode", "return"][ended].mean().item(),
+            "train/episode_length": batch["next", "episode", "step_count"][ended].float().mean().item(),
+        })
+      log(values, frames)
+      progress.update(batch.numel())
+      progress.set_postfix(steps_per_s=f"{values['train/env_steps_per_s']:,.0f}",
+                           success=f"{values.get('train/success_rate', 0):.1%}")
+
+      # --- evaluation and checkpoints -------------------------------------------
+      last = frames >= config.total_frames
+      if config.eval_every and (iteration % config.eval_every == 0 or last):
+        result = evaluate(eval_env, DeterministicPolicy(actor))
+        log({f"eval/{k}": v for k, v in result.items()}, frames)
+        if result["success_rate"] > best_success:
+          best_success = result["success_rate"]
+          checkpoint(os.path.join(run_dir, "best.pt"))
+      if iteration % config.checkpoint_every == 0 or last or stop["requested"]:
+        checkpoint(checkpoint_path)
+      start = time.perf_counter()
+      if stop["requested"]:
+        print(f"\nstopped at {frames} frames; resume with --resume {checkpoint_path}",
+              file=sys.stderr)
+        break
+  finally:
+    for s, handler in previous_handlers.items():
+      signal.signal(s, handler)
+    progress.close()
+    collector.shutdown()
+    eval_env.close()
+    if config.logger == "wandb":
+      import wandb
+      wandb.finish()
+  return run_dir
+
+
+def evaluate(env, policy):
+  """One deterministic episode per simulation of `env`: outcome rates."""
+  with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+    rollout = env.rollout(MAX_EPISODE_STEPS, policy, break_when_any_done=False)
+  done = rollout["next", "done"].squeeze(-1)
+  first = done & (done.cumsum(-1) == 1)  # each simulation's first episode end
+  outcome = rollout["next", "episode", "outcome"].squeeze(-1)[first]
+  returns = rollout["next", "episode", "return"].squeeze(-1)[first]
+  return {"success_rate": (outcome == SUCCESS).float().mean().item(),
+          "crashed_rate": (outcome == CRASHED).float().mean().item(),
+          "not_passed_rate": (outcome == NOT_PASSED).float().mean().item(),
+          "episode_return": returns.mean().item(), "episodes": int(first.sum())}
+
+
+def _field_docs():
+  """Each PPOConfig field's docstring, for --help."""
+  import ast
+  import inspect
+  from agile_rl.objectives import config as module
+  tree = ast.parse(inspect.getsource(module))
+  docs, body = {}, next(n for n in tree.body if isinstance(n, ast.ClassDef)).body
+  for node, after in zip(body, body[1:]):
+    if (isinstance(node, ast.AnnAssign) and isinstance(after, ast.Expr)
+        and isinstance(after.value, ast.Constant)):
+      docs[node.target.id] = " ".join(after.value.value.split())
+  return docs
+
+
+def _boolean(text):
+  if text.lower() in ("1", "true", "yes"):
+    return True
+  if text.lower() in ("0", "false", "no"):
+    return False
+  raise argparse.ArgumentTypeError(f"{text!r}; allowed values: true, false")
+
+
+def main(recipe, **defaults):
+  config, resume = parse_args(recipe, **defaults)
+  train(config, resume, recipe)
+
+
+if __name__ == "__main__":
+  main("ppo")

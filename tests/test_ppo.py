@@ -1,0 +1,141 @@
+"""PPO recipes on their real code path: smoke runs, resume, checkpoints, learning."""
+
+import glob
+import os
+import subprocess
+import sys
+
+import pytest
+import torch
+
+from agile_rl import load_policy
+from agile_rl.envs import make_env
+from agile_rl.objectives.checkpoint import load_checkpoint
+from agile_rl.objectives.config import PPOConfig
+
+RECIPES = os.path.join(os.path.dirname(__file__), os.pardir, "recipes")
+TINY = ["--num-envs", "32", "--horizon", "16", "--minibatch-size", "256",
+        "--eval-every", "2", "--eval-episodes", "8", "--checkpoint-every", "2"]
+
+
+def run_recipe(name, run_dir, *args):
+  env = dict(os.environ, MUJOCO_GL="disable", WANDB_MODE="offline",
+             WANDB_SILENT="true")
+  return subprocess.run(
+      [sys.executable, os.path.join(RECIPES, f"{name}.py"), *TINY,
+       "--run-dir", str(run_dir), *args],
+      env=env, capture_output=True, text=True, timeout=600)
+
+
+def frames_logged(run_dir, name):
+  path = os.path.join(run_dir, name, "scalars", "train", "kl.csv")
+  with open(path) as file:
+    return [int(line.split(",")[0]) for line in file if line.strip()]
+
+
+@pytest.fixture(scope="module")
+def sync_run(tmp_path_factory):
+  run_dir = tmp_path_factory.mktemp("runs")
+  result = run_recipe("ppo_sync", run_dir, "--total-frames", "2048")
+  assert result.returncode == 0, result.stderr[-3000:]
+  return run_dir
+
+
+@pytest.mark.parametrize("recipe", ["ppo_target", "ppo_sparse", "ppo_sync"])
+def test_recipe_smoke_and_resume(recipe, tmp_path, sync_run):
+  reward = recipe.split("_")[1]
+  run_dir = sync_run if recipe == "ppo_sync" else tmp_path
+  if recipe != "ppo_sync":
+    result = run_recipe(recipe, run_dir, "--total-frames", "2048")
+    assert result.returncode == 0, result.stderr[-3000:]
+  name = f"ppo_{reward}_s0"
+  checkpoint = os.path.join(run_dir, name, "checkpoint.pt")
+  state = load_checkpoint(checkpoint)
+  assert state["frames"] == 2048 and state["iteration"] == 4
+  assert state["config"]["reward"] == reward
+  assert os.path.isfile(os.path.join(run_dir, name, "best.pt"))
+  assert glob.glob(os.path.join(run_dir, name, "wandb", "offline-run-*"))
+  assert frames_logged(run_dir, name) == [512, 1024, 1536, 2048]
+  assert os.path.isfile(os.path.join(run_dir, name, "scalars", "eval",
+                                     "success_rate.csv"))
+  # resuming continues the frame counter: the curves join without a gap
+  result = run_recipe(recipe, run_dir, "--total-frames", "3072",
+                      "--resume", checkpoint)
+  assert result.returncode == 0, result.stderr[-3000:]
+  assert frames_logged(run_dir, name) == [512, 1024, 1536, 2048, 2560, 3072]
+  assert load_checkpoint(checkpoint)["frames"] == 3072
+
+
+def test_first_minibatch_kl_is_zero(sync_run):
+  path = os.path.join(sync_run, "ppo_sync_s0", "scalars", "train",
+                      "kl_first_minibatch.csv")
+  with open(path) as file:
+    kls = [float(line.split(",")[1]) for line in file if line.strip()]
+  assert len(kls) >= 4 and max(abs(k) for k in kls) < 1e-5
+
+
+def test_load_policy_works_for_any_num_envs(sync_run):
+  policy = load_policy(os.path.join(sync_run, "ppo_sync_s0", "best.pt"))
+  for num_envs in (3, 17):
+    env = make_env(num_envs, seed=1)
+    td = env.reset()
+    first = policy(td.clone())["action"]
+    assert first.shape == (num_envs, 4) and first.abs().max() <= 1
+    torch.testing.assert_close(policy(td.clone())["action"], first)  # deterministic
+    rollout = env.rollout(20, policy)
+    assert rollout["action"].shape == (num_envs, 20, 4)
+    env.close()
+
+
+def test_bad_checkpoints_give_clear_errors(sync_run, tmp_path):
+  good = os.path.join(sync_run, "ppo_sync_s0", "checkpoint.pt")
+  data = open(good, "rb").read()
+  truncated = tmp_path / "truncated.pt"
+  truncated.write_bytes(data[: len(data) // 2])
+  with pytest.raises(ValueError, match="truncated.pt.*truncated or corrupt"):
+    load_checkpoint(truncated)
+  corrupt = tmp_path / "corrupt.pt"
+  corrupt.write_bytes(os.urandom(4096))
+  with pytest.raises(ValueError, match="corrupt.pt.*truncated or corrupt"):
+    load_checkpoint(corrupt)
+  foreign = tmp_path / "foreign.pt"
+  torch.save({"weights": torch.zeros(3)}, foreign)
+  with pytest.raises(ValueError, match="foreign.pt.*not an agile_rl PPO checkpoint"):
+    load_checkpoint(foreign)
+  with pytest.raises(ValueError, match=r"checkpoint.pt.*another architecture: "
+                     r"actor_hidden: checkpoint [\(\[]256, 256, 128[\)\]], "
+                     r"config \(64, 64\)"):
+    load_checkpoint(good, PPOConfig(actor_hidden=(64, 64)))
+  with pytest.raises(FileNotFoundError, match="missing.pt"):
+    load_checkpoint(tmp_path / "missing.pt")
+  # and through the recipe's --resume: a clear message, nothing overwritten
+  result = run_recipe("ppo_sync", tmp_path, "--resume", str(truncated))
+  assert result.returncode != 0 and "truncated or corrupt" in result.stderr
+
+
+def test_bad_options_are_refused_before_anything_runs(tmp_path):
+  result = run_recipe("ppo_sync", tmp_path, "--reward", "dense")
+  assert result.returncode == 2
+  assert "reward='dense'; allowed values: 'target', 'sparse', 'sync'" in result.stderr
+  assert not os.listdir(tmp_path)
+  result = run_recipe("ppo_sync", tmp_path, "--minibatch-size", "300")
+  assert result.returncode == 2 and "minibatch_size=300" in result.stderr
+
+
+def test_learning_beats_the_random_policy(tmp_path):
+  """Target reward, 40 iterations of 256 envs x 32 steps (~2 min on 2 cores):
+  the deterministic evaluation's return must clearly beat a random policy's.
+  Measured with this seed: 84 after 327,680 frames vs 12.7 for random actions."""
+  sys.path.insert(0, RECIPES)
+  from random_baseline import random_baseline
+  random_return = random_baseline(128, reward="target", seed=0)["episode_return"]
+  result = run_recipe(
+      "ppo_target", tmp_path, "--num-envs", "256", "--horizon", "32",
+      "--minibatch-size", "2048", "--total-frames", "327680", "--eval-every",
+      "1000", "--eval-episodes", "128", "--logger", "csv")
+  assert result.returncode == 0, result.stderr[-3000:]
+  path = os.path.join(tmp_path, "ppo_target_s0", "scalars", "eval",
+                      "episode_return.csv")
+  with open(path) as file:
+    trained_return = float(file.read().strip().splitlines()[-1].split(",")[1])
+  assert trained_return > 3 * random_return, (trained_return, random_return)
