@@ -2,7 +2,7 @@
 
     python recipes/ppo_sync.py                 # the thesis's sync reward
     python recipes/ppo_sync.py --help          # every option
-    python recipes/ppo_sync.py --resume runs/ppo_sync_0/checkpoint.pt
+    python recipes/ppo_sync.py --resume runs/ppo_sync_s0/checkpoint.pt
 
 Read top to bottom: options -> envs and networks -> PPO loss and GAE ->
 (resume) -> loop: collect, GAE, minibatch epochs, learning-rate schedule,
