@@ -31,7 +31,8 @@ from agile_rl.objectives.checkpoint import load_checkpoint, save_checkpoint
 from agile_rl.objectives.config import PPOConfig
 from agile_rl.objectives.networks import GaussianHead, make_actor_critic
 from agile_rl.objectives.policy import DeterministicPolicy
-from agile_rl.transforms.episode import CRASHED, NOT_PASSED, SUCCESS
+from agile_rl.transforms.episode import (CRASHED, NOT_PASSED, SUCCESS,
+                                         first_episodes)
 
 
 def parse_args(recipe, argv=None, **defaults):
@@ -251,14 +252,12 @@ def evaluate(env, policy):
   """One deterministic episode per simulation of `env`: outcome rates."""
   with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
     rollout = env.rollout(MAX_EPISODE_STEPS, policy, break_when_any_done=False)
-  done = rollout["next", "done"].squeeze(-1)
-  first = done & (done.cumsum(-1) == 1)  # each simulation's first episode end
-  outcome = rollout["next", "episode", "outcome"].squeeze(-1)[first]
-  returns = rollout["next", "episode", "return"].squeeze(-1)[first]
-  return {"success_rate": (outcome == SUCCESS).float().mean().item(),
-          "crashed_rate": (outcome == CRASHED).float().mean().item(),
-          "not_passed_rate": (outcome == NOT_PASSED).float().mean().item(),
-          "episode_return": returns.mean().item(), "episodes": int(first.sum())}
+  episodes = first_episodes(rollout)
+  return {"success_rate": episodes["success_rate"],
+          "crashed_rate": episodes["crashed_rate"],
+          "not_passed_rate": episodes["not_passed_rate"],
+          "episode_return": episodes["return"].mean().item(),
+          "episodes": len(episodes["outcome"])}
 
 
 def _field_docs():

@@ -13,7 +13,7 @@ import torch
 
 from agile_rl.envs import make_env
 from agile_rl.envs.termination import MAX_EPISODE_STEPS
-from agile_rl.transforms.episode import OUTCOMES
+from agile_rl.transforms.episode import OUTCOMES, first_episodes
 
 
 def random_baseline(episodes, ranges="train", reward="sync", seed=0):
@@ -23,16 +23,11 @@ def random_baseline(episodes, ranges="train", reward="sync", seed=0):
   with torch.no_grad():
     rollout = env.rollout(MAX_EPISODE_STEPS, break_when_any_done=False)  # random actions
   env.close()
-  done = rollout["next", "done"].squeeze(-1)
-  first = done & (done.cumsum(-1) == 1)  # each simulation's first episode end
-  outcome = rollout["next", "episode", "outcome"].squeeze(-1)[first]
-  result = {f"{name}_rate": (outcome == code).float().mean().item()
-            for code, name in OUTCOMES.items()}
-  result["episode_return"] = rollout["next", "episode", "return"].squeeze(-1)[
-      first].mean().item()
-  result["episode_length"] = rollout["next", "episode", "step_count"].squeeze(-1)[
-      first].float().mean().item()
-  result.update(episodes=int(first.sum()), ranges=ranges, reward=reward, seed=seed)
+  first = first_episodes(rollout)
+  result = {f"{name}_rate": first[f"{name}_rate"] for name in OUTCOMES.values()}
+  result["episode_return"] = first["return"].mean().item()
+  result["episode_length"] = first["step_count"].float().mean().item()
+  result.update(episodes=len(first["outcome"]), ranges=ranges, reward=reward, seed=seed)
   return result
 
 

@@ -124,3 +124,20 @@ class EpisodeStats(Transform):
     for key, spec in specs.items():
       observation_spec[("episode", key)] = spec
     return observation_spec
+
+
+def first_episodes(rollout):
+  """Reduces a rollout (batch..., time) to each simulation's first episode.
+
+  Returns a dict of 1-D tensors over the simulations whose first episode
+  ended within the rollout: ``outcome``, ``return``, ``step_count``, and the
+  summary rates ``success_rate``, ``crashed_rate``, ``not_passed_rate``.
+  """
+  done = rollout["next", "done"].squeeze(-1)
+  first = done & (done.cumsum(-1) == 1)  # the step each first episode ends
+  episode = rollout["next", "episode"]
+  result = {key: episode[key].squeeze(-1)[first]
+            for key in ("outcome", "return", "step_count")}
+  for code, name in OUTCOMES.items():
+    result[f"{name}_rate"] = (result["outcome"] == code).float().mean().item()
+  return result
