@@ -20,19 +20,18 @@ import numpy as np
 import torch
 import tqdm
 from torchrl.collectors import Collector
-from torchrl.envs.utils import ExplorationType, set_exploration_type
+from torchrl.envs.utils import ExplorationType
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 from torchrl.record.loggers import CSVLogger, WandbLogger
 
 from agile_rl.envs import make_env
-from agile_rl.envs.termination import MAX_EPISODE_STEPS
+from agile_rl.evaluation import run_episodes, summarize
 from agile_rl.objectives.checkpoint import load_checkpoint, save_checkpoint
 from agile_rl.objectives.config import PPOConfig
 from agile_rl.objectives.networks import GaussianHead, make_actor_critic
 from agile_rl.objectives.policy import DeterministicPolicy
-from agile_rl.transforms.episode import (CRASHED, NOT_PASSED, SUCCESS,
-                                         first_episodes)
+from agile_rl.transforms.episode import CRASHED, NOT_PASSED, SUCCESS
 
 
 def parse_args(recipe, argv=None, **defaults):
@@ -75,10 +74,6 @@ def train(config, resume=None, recipe="ppo"):
   # --- envs and networks -----------------------------------------------------
   env = make_env(config.num_envs, config.num_workers, reward=config.reward,
                  ranges=config.ranges, seed=config.seed)
-  # Evaluation: a separate env, both start parts redrawn every episode.
-  eval_env = make_env(config.eval_episodes, 1, reward=config.reward,
-                      ranges=config.ranges, seed=config.seed + 1,
-                      training=False)
   actor, critic, observation_norm = make_actor_critic(
       config.actor_hidden, config.critic_hidden,
       distribution=config.distribution, initial_log_std=config.initial_log_std)
@@ -97,7 +92,8 @@ def train(config, resume=None, recipe="ppo"):
                   average_gae=False)
   optimizer = torch.optim.Adam(loss_module.parameters(), lr=config.lr)
   lr = config.lr
-  iteration = frames = 0
+  iteration = frames = evaluations = 0
+  wall_time = 0.0  # seconds of this run, over resumes
   best_success = -1.0
 
   if resume:
@@ -107,6 +103,8 @@ def train(config, resume=None, recipe="ppo"):
     optimizer.load_state_dict(state["optimizer"])
     iteration, frames, lr = state["iteration"], state["frames"], state["lr"]
     best_success = state.get("best_success", -1.0)
+    wall_time = state.get("wall_time", 0.0)
+    evaluations = state.get("evaluations", 0)
     torch.set_rng_state(state["torch_rng"])
 
   def checkpoint(path):
@@ -114,7 +112,8 @@ def train(config, resume=None, recipe="ppo"):
         "config": config.to_dict(), "actor": actor.state_dict(),
         "critic": critic.state_dict(), "optimizer": optimizer.state_dict(),
         "iteration": iteration, "frames": frames, "lr": lr,
-        "best_success": best_success, "torch_rng": torch.get_rng_state()})
+        "best_success": best_success, "torch_rng": torch.get_rng_state(),
+        "wall_time": wall_time, "evaluations": evaluations})
 
   # --- logging ------------------------------------------------------------------
   if config.logger == "wandb":
@@ -189,6 +188,7 @@ def train(config, resume=None, recipe="ppo"):
       if config.normalize_observations:
         observation_norm.update(batch["observation"])
       updated = time.perf_counter()
+      wall_time += updated - start
 
       # --- logging -------------------------------------------------------------
       ended = batch["next", "done"].squeeze(-1)
@@ -205,6 +205,7 @@ def train(config, resume=None, recipe="ppo"):
           "train/action_std": action_head.log_std.exp().mean().item(),
           "train/reward": batch["next", "reward"].mean().item(),
           "train/episodes_ended": int(ended.sum()),
+          "train/wall_time_s": wall_time,
       }
       for name in batch["next", "reward_terms"].keys():
         values[f"train/reward_{name}"] = batch["next", "reward_terms", name].mean().item()
@@ -224,13 +225,21 @@ def train(config, resume=None, recipe="ppo"):
       # --- evaluation and checkpoints -------------------------------------------
       last = frames >= config.total_frames
       if config.eval_every and (iteration % config.eval_every == 0 or last):
-        result = evaluate(eval_env, DeterministicPolicy(actor))
+        evaluations += 1
+        video = (config.eval_video_every > 0
+                 and evaluations % config.eval_video_every == 0)
+        result, paths = evaluate(DeterministicPolicy(actor), config,
+                                 trajectories=1 if video else 0)
         log({f"eval/{k}": v for k, v in result.items()}, frames)
+        if video:
+          log_video(paths, os.path.join(run_dir, "videos", f"eval_{frames}.gif"),
+                    logger if config.logger == "wandb" else None, frames)
         if result["success_rate"] > best_success:
           best_success = result["success_rate"]
           checkpoint(os.path.join(run_dir, "best.pt"))
       if iteration % config.checkpoint_every == 0 or last or stop["requested"]:
         checkpoint(checkpoint_path)
+      wall_time += time.perf_counter() - updated
       start = time.perf_counter()
       if stop["requested"]:
         print(f"\nstopped at {frames} frames; resume with --resume {checkpoint_path}",
@@ -241,23 +250,47 @@ def train(config, resume=None, recipe="ppo"):
       signal.signal(s, handler)
     progress.close()
     collector.shutdown()
-    eval_env.close()
     if config.logger == "wandb":
       import wandb
       wandb.finish()
   return run_dir
 
 
-def evaluate(env, policy):
-  """One deterministic episode per simulation of `env`: outcome rates."""
-  with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
-    rollout = env.rollout(MAX_EPISODE_STEPS, policy, break_when_any_done=False)
-  episodes = first_episodes(rollout)
-  return {"success_rate": episodes["success_rate"],
-          "crashed_rate": episodes["crashed_rate"],
-          "not_passed_rate": episodes["not_passed_rate"],
-          "episode_return": episodes["return"].mean().item(),
-          "episodes": len(episodes["outcome"])}
+def evaluate(policy, config, trajectories=0):
+  """`config.eval_episodes` deterministic episodes, both start parts redrawn
+  every episode, the same starts at every evaluation (seed + 1): the rates
+  of a run's evaluations differ by the policy only. Returns (scalars, paths)."""
+  result = run_episodes(policy, config.eval_episodes, ranges=config.ranges,
+                        seed=config.seed + 1, reward=config.reward,
+                        num_envs=config.eval_episodes, trajectories=trajectories)
+  summary = summarize(result["episodes"])
+  scalars = {f"{name}_rate": summary[name]["rate"]
+             for name in ("success", "crashed", "not_passed", "strict_success")}
+  scalars.update(episode_return=summary["mean_return"],
+                 episode_length=summary["mean_episode_length"],
+                 median_closest_gate_distance=summary["median_closest_gate_distance"],
+                 median_final_distance=summary["median_final_distance"],
+                 episodes=summary["episodes"])
+  return scalars, result["trajectories"]
+
+
+def log_video(paths, gif_path, wandb_logger, step):
+  """Renders the recorded evaluation episode to `gif_path` and logs it to
+  wandb; notes and skips it when rendering is off (MUJOCO_GL=disable)."""
+  from agile_rl.evaluation.video import render_trajectories, write_gif
+  try:
+    frames = render_trajectories(paths["qpos"], episodes=1, every=4,
+                                 width=240, height=180)
+  except RuntimeError as error:  # no OpenGL back end
+    tqdm.tqdm.write(f"no evaluation video: {error}")
+    return
+  write_gif(frames, gif_path, fps=15)
+  if wandb_logger is not None:
+    import wandb
+    # A file path: wandb copies the gif as is (raw frames would need moviepy).
+    # log_scalar is the logger's public way to put any wandb value at a step.
+    wandb_logger.log_scalar("eval/video", wandb.Video(gif_path, format="gif"),
+                            step=step)
 
 
 def _field_docs():

@@ -1,6 +1,5 @@
 """Episode bookkeeping: outcomes against known behaviour, the strict traversal test."""
 
-import numpy as np
 import pytest
 import torch
 

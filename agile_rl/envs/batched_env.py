@@ -132,6 +132,13 @@ class BatchedGateEnv(EnvBase):
     return self._physics.model.ptr
 
   @property
+  def qpos(self):
+    """Live view (num_envs, nq) of the joint positions: the drone's free joint
+    (position [m], quaternion w x y z, world frame) and the hinge angle [rad].
+    Read it to render a simulation; write states with `set_start_states`."""
+    return self._qpos
+
+  @property
   def nthread(self):
     return self._batch.nthread
 

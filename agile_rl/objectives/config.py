@@ -72,6 +72,10 @@ class PPOConfig:
   """Iterations between deterministic evaluations (0: never)."""
   eval_episodes: int = 256
   """Episodes of each evaluation, on the train ranges, one per simulation."""
+  eval_video_every: int = 5
+  """Render the first evaluation episode to a gif (runs/<run>/videos, and the
+  wandb run) every this many evaluations; 0: never. Needs MUJOCO_GL=egl or
+  osmesa (about 10 s a clip); skipped with a note when rendering is off."""
   checkpoint_every: int = 50
   """Iterations between checkpoints (also at the end and on Ctrl-C / SIGTERM)."""
   logger: str = "wandb"

@@ -1,0 +1,82 @@
+"""An evaluation as files: ``evaluation.json`` (summary and every episode) and
+``table.md`` (the thesis's table with our counts, rates and intervals)."""
+
+import json
+import os
+
+import numpy as np
+
+from agile_rl.evaluation.thesis import THESIS_RESULTS
+
+_ROWS = (("success", "success"), ("crashed", "crashed"),
+         ("not_passed", "not passed"), ("strict_success", "strict success"))
+
+
+def markdown_table(summary, title="", thesis_policy=None, ranges=None):
+  """Rows success / crashed / not passed / strict success: count, %, Wilson
+  95 % interval, and the thesis's % when `thesis_policy` names one."""
+  thesis = THESIS_RESULTS.get(thesis_policy, {}).get(ranges)
+  lines = [f"**{title}** ({summary['episodes']} episodes)", ""] if title else []
+  header = "| outcome | count | % | 95 % CI |"
+  rule = "| --- | ---: | ---: | ---: |"
+  if thesis:
+    header += " thesis % |"
+    rule += " ---: |"
+  lines += [header, rule]
+  for index, (key, label) in enumerate(_ROWS):
+    row = summary[key]
+    low, high = row["ci95"]
+    line = (f"| {label} | {row['count']} | {100 * row['rate']:.2f} | "
+            f"{100 * low:.2f}–{100 * high:.2f} |")
+    if thesis:
+      line += f" {thesis[index]:.2f} |" if index < 3 else " – |"
+    lines.append(line)
+  return "\n".join(lines) + "\n"
+
+
+def write_evaluation(directory, result, summary, metadata):
+  """Writes evaluation.json (metadata, summary, episodes as columns,
+  trajectories) and table.md into `directory`; returns their paths."""
+  os.makedirs(directory, exist_ok=True)
+  payload = {"metadata": metadata, "summary": summary,
+             "episodes": {name: _plain(values)
+                          for name, values in result["episodes"].items()},
+             # qpos only serves renders, made at evaluation time: left out.
+             "trajectories": {name: _plain(values)
+                              for name, values in result["trajectories"].items()
+                              if name != "qpos"}}
+  json_path = os.path.join(directory, "evaluation.json")
+  _write_atomically(json_path, json.dumps(payload, separators=(",", ":")))
+  title = f"{metadata.get('policy', 'policy')}, {metadata.get('ranges')} ranges"
+  table = markdown_table(summary, title, metadata.get("thesis_policy"),
+                         metadata.get("ranges"))
+  table_path = os.path.join(directory, "table.md")
+  _write_atomically(table_path, table)
+  return json_path, table_path
+
+
+def load_evaluation(path):
+  """An evaluation.json as written by `write_evaluation`, arrays as numpy."""
+  with open(path) as file:
+    payload = json.load(file)
+  for group in ("episodes", "trajectories"):
+    payload[group] = {name: np.array(values, dtype=float if group == "trajectories"
+                                     else None)
+                      for name, values in payload[group].items()}
+  return payload
+
+
+def _plain(values):
+  """Numbers rounded to 4 decimals (0.1 mm, 0.1 mrad); NaN as null."""
+  array = np.asarray(values)
+  if array.dtype == bool or np.issubdtype(array.dtype, np.integer):
+    return array.tolist()
+  rounded = np.round(array.astype(float), 4)
+  return np.where(np.isnan(rounded), None, rounded).tolist()
+
+
+def _write_atomically(path, text):
+  temporary = path + ".tmp"
+  with open(temporary, "w") as file:
+    file.write(text)
+  os.replace(temporary, path)

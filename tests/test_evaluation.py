@@ -1,0 +1,171 @@
+"""The evaluator against known behaviour, its statistics, files, figures and videos."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from agile_rl.envs.initial_state import StartRanges
+from agile_rl.evaluation import (FlyToPoint, load_evaluation, markdown_table,
+                                 run_episodes, summarize, wilson_interval,
+                                 write_evaluation)
+from agile_rl.transforms.episode import CRASHED, SUCCESS
+
+RECIPES = os.path.join(os.path.dirname(__file__), os.pardir, "recipes")
+# The gate hangs still (theta0 = 0, ring centre at (2, 0, 3)); the drone
+# starts level at rest 3 m before it, on the line to the target (4, 0, 3).
+STILL_GATE_IN_LINE = StartRanges(gate_angle=(0.0, 0.0), drone_x=(-1.0, -1.0),
+                                 drone_y=(0.0, 0.0), drone_z=(0.0, 0.0))
+# The same, 0.9 m higher: the straight line at z = 3.9 m meets the bar.
+STILL_GATE_BAR_HEIGHT = StartRanges(gate_angle=(0.0, 0.0), drone_x=(-1.0, -1.0),
+                                    drone_y=(0.0, 0.0), drone_z=(0.9, 0.9))
+
+
+def recipe(name, *args, mujoco_gl="disable", cwd=None):
+  env = dict(os.environ, MUJOCO_GL=mujoco_gl, WANDB_MODE="offline", WANDB_SILENT="true")
+  return subprocess.run([sys.executable, os.path.join(os.path.abspath(RECIPES), f"{name}.py"),
+                         *map(str, args)], env=env, capture_output=True, text=True,
+                        timeout=600, cwd=cwd)
+
+
+def test_counts_add_up_and_random_policy_crashes():
+  result = run_episodes("random", 45, ranges="train", seed=3, num_envs=16)
+  episodes = result["episodes"]
+  assert all(len(values) == 45 for values in episodes.values())
+  # 45 episodes over 16 simulations: 13 run three, 3 run two.
+  counts = np.bincount(episodes["simulation"], minlength=16)
+  assert sorted(counts.tolist()) == [2] * 3 + [3] * 13
+  summary = summarize(episodes)
+  assert sum(summary[k]["count"] for k in ("success", "crashed", "not_passed")) == 45
+  assert summary["crashed"]["rate"] >= 0.95
+  assert (episodes["step_count"][episodes["outcome"] == CRASHED] < 700).all()
+
+
+def test_scripted_flight_through_a_still_gate_succeeds():
+  result = run_episodes(FlyToPoint((4.0, 0.0, 3.0)), 4, ranges=STILL_GATE_IN_LINE,
+                        num_envs=4, trajectories=2)
+  episodes = result["episodes"]
+  assert (episodes["outcome"] == SUCCESS).all()
+  assert episodes["traversed_strict"].all() and episodes["strict_success"].all()
+  assert (episodes["step_count"] == 700).all()
+  assert (episodes["closest_gate_distance"] < 0.05).all()
+  assert (episodes["final_distance"] < 0.05).all()
+  np.testing.assert_allclose(episodes["start_drone_position"], [[-1.0, 0.0, 3.0]] * 4,
+                             atol=1e-6)
+  # The traversal step is where the recorded path passes x = 2 m.
+  path = result["trajectories"]["drone_position"][0]
+  step = int(episodes["traversal_step"][0])
+  assert abs(path[step - 1, 0] - 2.0) <= 0.1
+  assert np.isfinite(path).all()  # a full episode: no blank steps
+
+
+def test_scripted_flight_into_the_bar_crashes():
+  result = run_episodes(FlyToPoint((4.0, 0.0, 3.9)), 2, ranges=STILL_GATE_BAR_HEIGHT,
+                        num_envs=2, trajectories=1)
+  episodes = result["episodes"]
+  assert (episodes["outcome"] == CRASHED).all()
+  assert not episodes["traversed"].any()
+  crash = int(episodes["step_count"][0])
+  path = result["trajectories"]["drone_position"][0]
+  assert 1.7 < path[crash - 1, 0] < 2.1  # at the bar's plane, x = 2 m
+  assert np.isnan(path[crash:]).all() and np.isfinite(path[:crash]).all()
+
+
+def test_wilson_interval():
+  low, high = wilson_interval(0, 10)
+  assert low == 0 and high == pytest.approx(0.2775, abs=1e-4)
+  low, high = wilson_interval(5, 10)
+  assert (low, high) == pytest.approx((0.2366, 0.7634), abs=1e-4)
+  low, high = wilson_interval(4876, 5000)  # the thesis's 97.52 %
+  assert low < 0.9752 < high and high - low < 0.01
+  with pytest.raises(ValueError, match="count"):
+    wilson_interval(11, 10)
+
+
+def test_evaluation_files_round_trip(tmp_path):
+  result = run_episodes(FlyToPoint((4.0, 0.0, 3.0)), 3, ranges=STILL_GATE_IN_LINE,
+                        num_envs=3, trajectories=1)
+  summary = summarize(result["episodes"])
+  json_path, table_path = write_evaluation(
+      tmp_path, result, summary, {"policy": "fly", "ranges": "train", "thesis_policy": "sync"})
+  loaded = load_evaluation(json_path)
+  assert loaded["summary"]["success"]["count"] == 3
+  np.testing.assert_array_equal(loaded["episodes"]["outcome"], result["episodes"]["outcome"])
+  assert loaded["trajectories"]["drone_position"].shape == (1, 700, 3)
+  table = open(table_path).read()
+  assert "| success | 3 | 100.00 |" in table and "97.52" in table
+  assert markdown_table(summary).count("\n") == 6
+
+
+def test_bad_arguments_are_named():
+  with pytest.raises(ValueError, match="episodes"):
+    run_episodes("random", 0)
+  with pytest.raises(ValueError, match="policy"):
+    run_episodes("scripted", 4)
+  with pytest.raises(ValueError, match="ranges"):
+    run_episodes("random", 4, ranges="wide")
+  result = recipe("evaluate", "--policy", "random", "--episodes", "0")
+  assert result.returncode != 0 and "--episodes=0" in result.stderr
+  result = recipe("evaluate", "--checkpoint", "missing.pt", "--episodes", "2")
+  assert result.returncode != 0 and "missing.pt" in result.stderr
+
+
+def test_evaluate_recipe_and_plots_from_a_tiny_run(tmp_path):
+  tiny = ["--num-envs", "32", "--horizon", "16", "--minibatch-size", "256",
+          "--eval-every", "2", "--eval-episodes", "8", "--total-frames", "2048",
+          "--run-dir", tmp_path / "runs"]
+  assert recipe("ppo_sync", *tiny).returncode == 0
+  run = tmp_path / "runs" / "ppo_sync_s0"
+  out = tmp_path / "results" / "sync_train"
+  result = recipe("evaluate", "--checkpoint", run / "checkpoint.pt", "--episodes", 40,
+                  "--num-envs", 20, "--trajectories", 4, "--out", out)
+  assert result.returncode == 0, result.stderr[-3000:]
+  assert "| crashed |" in result.stdout
+  summary = json.load(open(out / "evaluation.json"))["summary"]
+  assert sum(summary[k]["count"] for k in ("success", "crashed", "not_passed")) == 40
+
+  figures = tmp_path / "figures"
+  result = recipe("plots", "--runs", run, "--evaluations", out / "evaluation.json",
+                  "--out", figures)
+  assert result.returncode == 0, result.stderr[-3000:]
+  names = sorted(os.listdir(figures))
+  assert names == ["learning_curves.png", "sync_train_heatmaps.png",
+                   "sync_train_positions.png", "sync_train_trajectories.png"]
+  for name in names:
+    pixels = np.asarray(Image.open(figures / name).convert("L"), dtype=float)
+    assert pixels.shape[0] > 200 and pixels.std() > 5  # drawn, not blank
+
+
+def _rendering_available():
+  probe = ("import mujoco; m = mujoco.MjModel.from_xml_string('<mujoco/>'); "
+           "mujoco.Renderer(m, 8, 8).close()")
+  env = dict(os.environ, MUJOCO_GL="egl")
+  return subprocess.run([sys.executable, "-c", probe], env=env,
+                        capture_output=True).returncode == 0
+
+
+@pytest.mark.skipif(not _rendering_available(), reason="no EGL back end to render with")
+def test_video_of_a_scripted_episode(tmp_path):
+  script = f"""
+import numpy as np
+from agile_rl.envs.initial_state import StartRanges
+from agile_rl.evaluation import FlyToPoint, run_episodes
+from agile_rl.evaluation.video import render_trajectories, write_gif
+result = run_episodes(FlyToPoint((4.0, 0.0, 3.0)), 1, ranges={STILL_GATE_IN_LINE!r},
+                      num_envs=1, trajectories=1)
+frames = render_trajectories(result["trajectories"]["qpos"][:, :120], every=10,
+                             width=96, height=72)
+assert frames.shape == (12, 72, 96, 3), frames.shape
+assert frames.std() > 5 and np.abs(frames[0].astype(int) - frames[-1]).max() > 0
+write_gif(frames, {str(tmp_path / "clip.gif")!r})
+"""
+  env = dict(os.environ, MUJOCO_GL="egl")
+  result = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
+                          text=True, timeout=300)
+  assert result.returncode == 0, result.stderr[-3000:]
+  clip = Image.open(tmp_path / "clip.gif")
+  assert clip.n_frames == 12
