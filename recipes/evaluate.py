@@ -22,7 +22,7 @@ from agile_rl import load_policy
 from agile_rl.envs.initial_state import RANGES
 from agile_rl.evaluation import (markdown_table, run_episodes, summarize,
                                  write_evaluation)
-from agile_rl.objectives.checkpoint import load_checkpoint
+from agile_rl.objectives.policy import read_policy
 from agile_rl.transforms.rewards import REWARDS
 
 
@@ -69,7 +69,7 @@ def main(argv=None):
   if args.threads:
     torch.set_num_threads(args.threads)
   if args.checkpoint:
-    config = load_checkpoint(args.checkpoint)["config"]  # clear error if bad
+    config = read_policy(args.checkpoint)["config"]  # clear error if bad
     policy, reward = load_policy(args.checkpoint), args.reward or config["reward"]
     name = os.path.splitext(os.path.basename(args.checkpoint))[0]
     if name in ("checkpoint", "best"):  # runs/<run>/best.pt -> <run>_best

@@ -4,31 +4,26 @@
         runs/ppo_sync_s0 runs/ppo_sync_s1 \\
         --evaluations results/*/evaluation.json --out docs/figures
 
-Writes learning_curves.png (fig. 4.1: runs grouped by their reward, mean and
-spread over seeds) and, per evaluation file, <name>_trajectories.png (4.2),
+Writes learning_curves.png (fig. 4.1: runs grouped by recipe, i.e. by name
+without the seed, mean and spread over seeds) and, per evaluation file, <name>_trajectories.png (4.2),
 <name>_heatmaps.png (4.3, 4.4) and <name>_positions.png (4.5).
 """
 
 import argparse
 import os
+import re
 
 import numpy as np
 
 from agile_rl.evaluation import load_evaluation
 from agile_rl.evaluation.figures import (learning_curves, position_figure,
                                          success_heatmaps, trajectory_figure)
-from agile_rl.objectives.checkpoint import load_checkpoint
 from agile_rl.transforms.episode import SUCCESS
 
 
-def run_reward(folder):
-  """The reward of a run folder: its checkpoint's config, or else its name
-  (ppo_<reward>_s<seed>)."""
-  checkpoint = os.path.join(folder, "checkpoint.pt")
-  if os.path.isfile(checkpoint):
-    return load_checkpoint(checkpoint)["config"]["reward"]
-  parts = os.path.basename(os.path.normpath(folder)).split("_")
-  return parts[-2] if len(parts) >= 3 else parts[-1]
+def run_label(folder):
+  """A run folder's recipe: its name without the seed (ppo_sync_s1 -> ppo_sync)."""
+  return re.sub(r"_s\d+$", "", os.path.basename(os.path.normpath(folder)))
 
 
 def main(argv=None):
@@ -52,7 +47,7 @@ def main(argv=None):
   if args.runs:
     groups = {}
     for folder in args.runs:
-      groups.setdefault(run_reward(folder), []).append(folder)
+      groups.setdefault(run_label(folder), []).append(folder)
     written.append(learning_curves(groups, os.path.join(args.out, "learning_curves.png")))
   for path in args.evaluations:
     evaluation = load_evaluation(path)

@@ -29,6 +29,7 @@ from agile_rl.envs import make_env
 from agile_rl.evaluation import run_episodes, summarize
 from agile_rl.objectives.checkpoint import load_checkpoint, save_checkpoint
 from agile_rl.objectives.config import PPOConfig
+from agile_rl.objectives.curriculum import GateAngleCurriculum
 from agile_rl.objectives.networks import GaussianHead, make_actor_critic
 from agile_rl.objectives.policy import DeterministicPolicy
 from agile_rl.transforms.episode import CRASHED, NOT_PASSED, SUCCESS
@@ -65,7 +66,9 @@ def parse_args(recipe, argv=None, **defaults):
 
 def train(config, resume=None, recipe="ppo"):
   """Trains PPO with `config`; returns the run's folder."""
-  run_name = config.run_name or f"ppo_{config.reward}_s{config.seed}"
+  # ppo_sync.py -> ppo_sync_s0; recipes/ppo.py itself names the reward.
+  prefix = recipe if recipe != "ppo" else f"ppo_{config.reward}"
+  run_name = config.run_name or f"{prefix}_s{config.seed}"
   run_dir = os.path.join(config.run_dir, run_name)
   os.makedirs(run_dir, exist_ok=True)
   torch.manual_seed(config.seed)
@@ -74,6 +77,13 @@ def train(config, resume=None, recipe="ppo"):
   # --- envs and networks -----------------------------------------------------
   env = make_env(config.num_envs, config.num_workers, reward=config.reward,
                  ranges=config.ranges, seed=config.seed)
+  # Beyond the thesis: widen the gate's start angles as the policy succeeds.
+  curriculum = None
+  if config.curriculum == "gate_angle":
+    curriculum = GateAngleCurriculum(
+        config.ranges, start=config.curriculum_start, step=config.curriculum_step,
+        promote_at=config.curriculum_promote_at)
+    env.base_env.set_ranges(curriculum.ranges)
   actor, critic, observation_norm = make_actor_critic(
       config.actor_hidden, config.critic_hidden,
       distribution=config.distribution, initial_log_std=config.initial_log_std)
@@ -105,6 +115,9 @@ def train(config, resume=None, recipe="ppo"):
     best_success = state.get("best_success", -1.0)
     wall_time = state.get("wall_time", 0.0)
     evaluations = state.get("evaluations", 0)
+    if curriculum is not None and "curriculum" in state:
+      curriculum.load_state_dict(state["curriculum"])
+      env.base_env.set_ranges(curriculum.ranges)
     torch.set_rng_state(state["torch_rng"])
 
   def checkpoint(path):
@@ -113,7 +126,8 @@ def train(config, resume=None, recipe="ppo"):
         "critic": critic.state_dict(), "optimizer": optimizer.state_dict(),
         "iteration": iteration, "frames": frames, "lr": lr,
         "best_success": best_success, "torch_rng": torch.get_rng_state(),
-        "wall_time": wall_time, "evaluations": evaluations})
+        "wall_time": wall_time, "evaluations": evaluations,
+        **({"curriculum": curriculum.state_dict()} if curriculum else {})})
 
   # --- logging ------------------------------------------------------------------
   if config.logger == "wandb":
@@ -217,6 +231,10 @@ def train(config, resume=None, recipe="ppo"):
             "train/episode_return": batch["next", "episode", "return"][ended].mean().item(),
             "train/episode_length": batch["next", "episode", "step_count"][ended].float().mean().item(),
         })
+      if curriculum is not None:
+        if curriculum.update((outcome == SUCCESS).sum(), ended.sum()):
+          env.base_env.set_ranges(curriculum.ranges)
+        values["train/curriculum_gate_angle"] = curriculum.bound
       log(values, frames)
       progress.update(batch.numel())
       progress.set_postfix(steps_per_s=f"{values['train/env_steps_per_s']:,.0f}",

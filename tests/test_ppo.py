@@ -12,6 +12,7 @@ from agile_rl import load_policy
 from agile_rl.envs import make_env
 from agile_rl.objectives.checkpoint import load_checkpoint
 from agile_rl.objectives.config import PPOConfig
+from agile_rl.objectives.policy import export_policy, read_policy
 
 RECIPES = os.path.join(os.path.dirname(__file__), os.pardir, "recipes")
 TINY = ["--num-envs", "32", "--horizon", "16", "--minibatch-size", "256",
@@ -85,6 +86,27 @@ def test_load_policy_works_for_any_num_envs(sync_run):
     rollout = env.rollout(20, policy)
     assert rollout["action"].shape == (num_envs, 20, 4)
     env.close()
+
+
+def test_exported_policy_file_acts_like_its_checkpoint(sync_run, tmp_path):
+  checkpoint = os.path.join(sync_run, "ppo_sync_s0", "best.pt")
+  path = tmp_path / "policies" / "sync.pt"
+  export_policy(checkpoint, path, note="test")
+  assert os.path.getsize(path) < os.path.getsize(checkpoint) / 2
+  env = make_env(5, seed=2)
+  td = env.reset()
+  torch.testing.assert_close(load_policy(path)(td.clone())["action"],
+                             load_policy(checkpoint)(td.clone())["action"])
+  env.close()
+  assert read_policy(path)["provenance"] == {"note": "test"}
+  foreign = tmp_path / "foreign.pt"
+  torch.save({"format": "something/1"}, foreign)
+  with pytest.raises(ValueError, match="foreign.pt.*neither an agile_rl policy file"):
+    load_policy(foreign)
+  half = tmp_path / "half.pt"
+  half.write_bytes(path.read_bytes()[:1000])
+  with pytest.raises(ValueError, match="half.pt.*truncated or corrupt"):
+    load_policy(half)
 
 
 def test_bad_checkpoints_give_clear_errors(sync_run, tmp_path):

@@ -167,6 +167,13 @@ class BatchedGateEnv(EnvBase):
       self._kept_gate_angle[ids] = angles
     return positions, angles
 
+  def set_ranges(self, ranges):
+    """Draws later episodes from `ranges` ("train", "test" or a `StartRanges`).
+    In the two-stage training scheme every simulation forgets its kept gate
+    angle and draws a new one at its next reset; running episodes go on."""
+    self.task.ranges = ranges
+    self._kept_gate_angle[:] = np.nan
+
   def set_start_states(self, ids, drone_positions, gate_angles):
     """Puts simulations `ids` at rest: the drone level at `drone_positions`
     [m, world, (len(ids), 3)], the gate at hinge angles `gate_angles` [rad]."""

@@ -119,7 +119,12 @@ class SwingingGateTask(composer.Task):
 
   @property
   def ranges(self):
+    """The `StartRanges` episodes draw from; settable (e.g. by a curriculum)."""
     return self._ranges
+
+  @ranges.setter
+  def ranges(self, ranges):
+    self._ranges = start_ranges(ranges)
 
   @property
   def training(self):

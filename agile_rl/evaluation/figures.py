@@ -25,7 +25,8 @@ from agile_rl.transforms.episode import GATE_PLANE_X, SUCCESS  # noqa: E402
 
 CONTROL_RATE = 60.0
 """Control steps per second [Hz]."""
-COLOURS = {"target": "tab:blue", "sparse": "tab:orange", "sync": "tab:green"}
+COLOURS = {"ppo_target": "tab:blue", "ppo_sparse": "tab:orange",
+           "ppo_sync": "tab:green", "ppo_sync_plus": "tab:red"}
 
 ANGLE_BINS = np.arange(0, 91, 15)  # |theta0| [deg]
 DISTANCE_BINS = np.arange(0.5, 6.01, 0.5)  # gate x - drone x at the start [m]
@@ -43,7 +44,8 @@ def read_scalar(run_dir, name):
 
 def learning_curves(runs, path, curves=(("eval/success_rate", "evaluation success (deterministic)"),
                                         ("train/episode_return", "training episode return"))):
-  """Fig. 4.1. `runs`: {label (e.g. reward): [run folders, one per seed]}.
+  """Fig. 4.1. `runs`: {label (a recipe, e.g. "ppo_sync"): [run folders, one
+  per seed]}.
   Mean over seeds (on the first seed's steps) and their min-max band."""
   figure, axes = plt.subplots(1, len(curves), figsize=(6 * len(curves), 4))
   for axis, (name, title) in zip(np.atleast_1d(axes), curves):

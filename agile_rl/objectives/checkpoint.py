@@ -18,13 +18,14 @@ ARCHITECTURE = ("actor_hidden", "critic_hidden", "distribution",
 def save_checkpoint(path, state):
   """Writes `state` (a dict of tensors, numbers, strings, lists and dicts) to
   `path` through a temporary file in the same folder and a rename, so a crash
-  mid-write leaves the previous checkpoint intact."""
+  mid-write leaves the previous checkpoint intact. Its "format" defaults to
+  a PPO checkpoint's."""
   folder = os.path.dirname(os.path.abspath(path))
   os.makedirs(folder, exist_ok=True)
   handle, temporary = tempfile.mkstemp(dir=folder, suffix=".tmp")
   try:
     with os.fdopen(handle, "wb") as file:
-      torch.save(dict(state, format=FORMAT), file)
+      torch.save({"format": FORMAT, **state}, file)
     os.replace(temporary, path)
   except BaseException:
     if os.path.exists(temporary):
@@ -46,15 +47,8 @@ def load_checkpoint(path, config=None):
       checkpoint of another architecture than `config`; the message names the
       file and the mismatch.
   """
+  state = read_state(path)
   path = os.fspath(path)
-  if not os.path.isfile(path):
-    raise FileNotFoundError(f"checkpoint {path!r} does not exist")
-  try:
-    state = torch.load(path, map_location="cpu", weights_only=True)
-  except (RuntimeError, EOFError, OSError, pickle.UnpicklingError,
-          zipfile.BadZipFile, ValueError) as error:
-    raise ValueError(f"checkpoint {path!r} is truncated or corrupt "
-                     f"({type(error).__name__}: {error})") from None
   if not isinstance(state, dict) or state.get("format") != FORMAT:
     found = state.get("format") if isinstance(state, dict) else type(state).__name__
     raise ValueError(f"checkpoint {path!r} is not an agile_rl PPO checkpoint "
@@ -70,6 +64,21 @@ def load_checkpoint(path, config=None):
     if differ:
       raise ValueError(f"checkpoint {path!r} was trained with another "
                        f"architecture: {'; '.join(differ)}")
+  return state
+
+
+def read_state(path):
+  """The dict of a torch file read as data only (weights_only), with a clear
+  error naming the file if it is missing, truncated or corrupt."""
+  path = os.fspath(path)
+  if not os.path.isfile(path):
+    raise FileNotFoundError(f"checkpoint {path!r} does not exist")
+  try:
+    state = torch.load(path, map_location="cpu", weights_only=True)
+  except (RuntimeError, EOFError, OSError, pickle.UnpicklingError,
+          zipfile.BadZipFile, ValueError) as error:
+    raise ValueError(f"checkpoint {path!r} is truncated or corrupt "
+                     f"({type(error).__name__}: {error})") from None
   return state
 
 

@@ -68,6 +68,17 @@ class PPOConfig:
   of metres and rates of rad/s would otherwise differ in scale tenfold."""
 
   # --- evaluation, logging, checkpoints -------------------------------------------
+  curriculum: str = "none"
+  """"none": the thesis's set-up, the full gate start-angle range from the
+  first iteration. "gate_angle": `GateAngleCurriculum`, start angles within
+  ±curriculum_start rad, widened by curriculum_step each time the training
+  success rate reaches curriculum_promote_at (beyond the thesis; one worker)."""
+  curriculum_start: float = 0.1
+  """First gate start-angle bound of the curriculum [rad]."""
+  curriculum_step: float = 0.15
+  """Increment of the bound at each promotion [rad]."""
+  curriculum_promote_at: float = 0.8
+  """Training success rate (over the last 10 iterations' ended episodes) that promotes."""
   eval_every: int = 50
   """Iterations between deterministic evaluations (0: never)."""
   eval_episodes: int = 256
@@ -90,7 +101,8 @@ class PPOConfig:
     from agile_rl.envs.initial_state import RANGES
     from agile_rl.objectives.networks import DISTRIBUTIONS
     choices = {"reward": tuple(REWARDS), "ranges": tuple(RANGES),
-               "distribution": DISTRIBUTIONS, "logger": ("wandb", "csv")}
+               "distribution": DISTRIBUTIONS, "logger": ("wandb", "csv"),
+               "curriculum": ("none", "gate_angle")}
     for name, allowed in choices.items():
       if getattr(self, name) not in allowed:
         raise ValueError(f"{name}={getattr(self, name)!r}; allowed values: "
@@ -104,6 +116,9 @@ class PPOConfig:
     if self.num_envs % self.num_workers:
       raise ValueError(f"num_envs={self.num_envs} is not divisible by "
                        f"num_workers={self.num_workers}")
+    if self.curriculum != "none" and self.num_workers != 1:
+      raise ValueError(f"curriculum={self.curriculum!r} needs num_workers=1 "
+                       f"(got {self.num_workers})")
     if self.frames_per_batch % self.minibatch_size:
       raise ValueError(
           f"minibatch_size={self.minibatch_size} does not divide the batch of "

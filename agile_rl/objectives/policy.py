@@ -1,10 +1,16 @@
-"""`load_policy`: a trained actor as a deterministic ``"observation"`` -> ``"action"`` module."""
+"""`load_policy`: a trained actor as a deterministic ``"observation"`` -> ``"action"`` module.
+
+`export_policy` writes the actor of a training checkpoint alone (a policy
+file, a tenth of the checkpoint's size: no critic, no optimiser state), as
+committed under ``policies/``; `load_policy` reads either kind.
+"""
 
 import torch
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from agile_rl.objectives.checkpoint import load_checkpoint
+from agile_rl.objectives.checkpoint import (FORMAT, load_checkpoint, read_state,
+                                            save_checkpoint)
 from agile_rl.objectives.config import PPOConfig
 from agile_rl.objectives.networks import make_actor_critic
 
@@ -37,11 +43,44 @@ def build_actor(config):
   return actor
 
 
+POLICY_FORMAT = "agile_rl.policy/1"
+POLICY_KEYS = ("config", "actor", "frames", "iteration")
+
+
+def export_policy(checkpoint_path, policy_path, **provenance):
+  """Writes the actor, config and counters of a training checkpoint to a
+  policy file (atomically); `provenance` (e.g. command, wall time) is stored
+  beside them. Returns the policy file's state."""
+  state = load_checkpoint(checkpoint_path)
+  policy = {key: state[key] for key in POLICY_KEYS}
+  policy.update(source=str(checkpoint_path), provenance=dict(provenance))
+  save_checkpoint(policy_path, dict(policy, format=POLICY_FORMAT))
+  return policy
+
+
+def read_policy(path):
+  """The state of a policy file, or of a training checkpoint, with clear
+  errors naming the file (missing, truncated, corrupt, foreign)."""
+  state = read_state(path)
+  if isinstance(state, dict) and state.get("format") == POLICY_FORMAT:
+    missing = [key for key in POLICY_KEYS if key not in state]
+    if missing:
+      raise ValueError(f"policy file {str(path)!r} lacks {', '.join(missing)}")
+    return state
+  if isinstance(state, dict) and state.get("format") == FORMAT:
+    return load_checkpoint(path)
+  found = state.get("format") if isinstance(state, dict) else type(state).__name__
+  raise ValueError(f"{str(path)!r} is neither an agile_rl policy file nor a "
+                   f"checkpoint (format {found!r}; expected {POLICY_FORMAT!r} "
+                   f"or {FORMAT!r})")
+
+
 def load_policy(path):
-  """The deterministic policy of a checkpoint: reads ``"observation"`` (19
-  float32) and writes ``"action"`` in [-1, 1]^4, for `make_env(...)` of any
-  ``num_envs``. The checkpoint is read as data (weights_only)."""
-  state = load_checkpoint(path)
+  """The deterministic policy of a policy file (``policies/*.pt``) or a
+  training checkpoint: reads ``"observation"`` (19 float32) and writes
+  ``"action"`` in [-1, 1]^4, for `make_env(...)` of any ``num_envs``. The
+  file is read as data (weights_only)."""
+  state = read_policy(path)
   actor = build_actor(config_from_dict(state["config"]))
   actor.load_state_dict(state["actor"])
   actor.eval()

@@ -1,0 +1,46 @@
+"""The gate-angle curriculum: its levels, its promotion rule, and the env's new ranges."""
+
+import numpy as np
+import pytest
+
+from agile_rl.envs import BatchedGateEnv
+from agile_rl.envs.initial_state import RANGES
+from agile_rl.objectives.curriculum import GateAngleCurriculum
+
+
+def test_promotes_when_the_window_succeeds_and_stops_at_the_preset():
+  curriculum = GateAngleCurriculum("train", start=0.1, step=0.5, promote_at=0.8,
+                                   window=3, min_episodes=100)
+  assert curriculum.ranges.gate_angle == (-0.1, 0.1)
+  assert curriculum.ranges.drone_x == RANGES["train"].drone_x  # drone ranges kept
+  assert not curriculum.update(50, 50)  # 100 % but too few episodes yet
+  assert curriculum.update(40, 50)  # 90 of 100
+  assert curriculum.bound == pytest.approx(0.6)
+  # the new level is measured afresh: the earlier successes do not count
+  assert not curriculum.update(30, 50) and not curriculum.update(30, 50)
+  assert not curriculum.update(30, 50)  # 60 %: stays
+  state = curriculum.state_dict()
+  promotions = sum(curriculum.update(50, 50) for _ in range(10))
+  assert promotions == 2 and curriculum.done  # 0.6 -> 1.1 -> pi/2, capped
+  assert curriculum.ranges.gate_angle == pytest.approx((-np.pi / 2, np.pi / 2))
+  curriculum.load_state_dict(state)
+  assert curriculum.bound == pytest.approx(0.6) and not curriculum.done
+
+
+def test_bad_settings_are_named():
+  with pytest.raises(ValueError, match="curriculum_start"):
+    GateAngleCurriculum(start=2.0)
+  with pytest.raises(ValueError, match="curriculum_promote_at"):
+    GateAngleCurriculum(promote_at=1.5)
+
+
+def test_env_draws_new_kept_angles_from_new_ranges():
+  env = BatchedGateEnv(64, ranges="train", training=True, seed=0)
+  env.reset()
+  wide = np.abs(env.reset()["gate", "angle"].numpy())
+  assert wide.max() > 0.5
+  env.set_ranges(GateAngleCurriculum("train", start=0.1).ranges)
+  first = env.reset()["gate", "angle"].numpy()
+  assert np.abs(first).max() <= 0.1
+  np.testing.assert_array_equal(env.reset()["gate", "angle"].numpy(), first)  # kept
+  env.close()
