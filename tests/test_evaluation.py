@@ -169,3 +169,15 @@ write_gif(frames, {str(tmp_path / "clip.gif")!r})
   assert result.returncode == 0, result.stderr[-3000:]
   clip = Image.open(tmp_path / "clip.gif")
   assert clip.n_frames == 12
+
+
+@pytest.mark.skipif(not _rendering_available(), reason="no EGL back end to render with")
+def test_training_logs_an_evaluation_clip_to_wandb(tmp_path):
+  result = recipe("ppo_sync", "--num-envs", 32, "--horizon", 16, "--minibatch-size", 256,
+                  "--eval-every", 2, "--eval-episodes", 4, "--eval-video-every", 1,
+                  "--total-frames", 1024, "--run-dir", tmp_path, mujoco_gl="egl")
+  assert result.returncode == 0, result.stderr[-3000:]
+  clip = tmp_path / "ppo_sync_s0" / "videos" / "eval_1024.gif"
+  assert Image.open(clip).n_frames > 1
+  media = list((tmp_path / "ppo_sync_s0" / "wandb").glob("offline-run-*/files/media/videos/eval/*.gif"))
+  assert len(media) == 1

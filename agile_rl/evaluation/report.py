@@ -63,15 +63,19 @@ def load_evaluation(path):
     payload[group] = {name: np.array(values, dtype=float if group == "trajectories"
                                      else None)
                       for name, values in payload[group].items()}
+  for name in ("traversed", "traversed_strict", "strict_success"):
+    if name in payload["episodes"]:
+      payload["episodes"][name] = payload["episodes"][name].astype(bool)
   return payload
 
 
 def _plain(values):
-  """Numbers rounded to 4 decimals (0.1 mm, 0.1 mrad); NaN as null."""
+  """Numbers rounded to 3 decimals (mm, mrad), booleans as 0/1, NaN as null:
+  a 5000-episode file stays a few hundred KB."""
   array = np.asarray(values)
   if array.dtype == bool or np.issubdtype(array.dtype, np.integer):
-    return array.tolist()
-  rounded = np.round(array.astype(float), 4)
+    return array.astype(int).tolist()
+  rounded = np.round(array.astype(float), 3)
   return np.where(np.isnan(rounded), None, rounded).tolist()
 
 

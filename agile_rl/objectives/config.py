@@ -77,7 +77,7 @@ class PPOConfig:
   """First gate start-angle bound of the curriculum [rad]."""
   curriculum_step: float = 0.15
   """Increment of the bound at each promotion [rad]."""
-  curriculum_promote_at: float = 0.8
+  curriculum_promote_at: float = 0.7
   """Training success rate (over the last 10 iterations' ended episodes) that promotes."""
   eval_every: int = 50
   """Iterations between deterministic evaluations (0: never)."""
