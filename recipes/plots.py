@@ -2,7 +2,7 @@
 
     python recipes/plots.py --runs runs/ppo_target_s0 runs/ppo_sparse_s0 \\
         runs/ppo_sync_s0 runs/ppo_sync_s1 \\
-        --evaluations results/*/evaluation.json --out docs/figures
+        --evaluations results/*/evaluation.json.gz --out docs/figures
 
 Writes learning_curves.png (fig. 4.1: runs grouped by recipe, i.e. by name
 without the seed, mean and spread over seeds) and, per evaluation file, <name>_trajectories.png (4.2),
@@ -31,7 +31,7 @@ def main(argv=None):
   parser.add_argument("--runs", nargs="*", default=[], metavar="DIR",
                       help="training run folders (runs/<run>)")
   parser.add_argument("--evaluations", nargs="*", default=[], metavar="JSON",
-                      help="evaluation.json files of recipes/evaluate.py")
+                      help="evaluation.json.gz files of recipes/evaluate.py")
   parser.add_argument("--out", default="docs/figures", metavar="DIR")
   args = parser.parse_args(argv)
   if not args.runs and not args.evaluations:

@@ -125,11 +125,11 @@ def test_evaluate_recipe_and_plots_from_a_tiny_run(tmp_path):
                   "--num-envs", 20, "--trajectories", 4, "--out", out)
   assert result.returncode == 0, result.stderr[-3000:]
   assert "| crashed |" in result.stdout
-  summary = json.load(open(out / "evaluation.json"))["summary"]
+  summary = json.load(open(out / "summary.json"))["summary"]
   assert sum(summary[k]["count"] for k in ("success", "crashed", "not_passed")) == 40
 
   figures = tmp_path / "figures"
-  result = recipe("plots", "--runs", run, "--evaluations", out / "evaluation.json",
+  result = recipe("plots", "--runs", run, "--evaluations", out / "evaluation.json.gz",
                   "--out", figures)
   assert result.returncode == 0, result.stderr[-3000:]
   names = sorted(os.listdir(figures))

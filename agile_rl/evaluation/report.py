@@ -1,6 +1,8 @@
-"""An evaluation as files: ``evaluation.json`` (summary and every episode) and
-``table.md`` (the thesis's table with our counts, rates and intervals)."""
+"""An evaluation as files: ``evaluation.json.gz`` (summary, every episode, the
+recorded paths), ``summary.json`` (the summary alone) and ``table.md`` (the
+thesis's table with our counts, rates and intervals)."""
 
+import gzip
 import json
 import os
 
@@ -35,8 +37,9 @@ def markdown_table(summary, title="", thesis_policy=None, ranges=None):
 
 
 def write_evaluation(directory, result, summary, metadata):
-  """Writes evaluation.json (metadata, summary, episodes as columns,
-  trajectories) and table.md into `directory`; returns their paths."""
+  """Writes evaluation.json.gz (metadata, summary, episodes as columns,
+  trajectories), summary.json and table.md into `directory`; returns the
+  paths of the first and the last."""
   os.makedirs(directory, exist_ok=True)
   payload = {"metadata": metadata, "summary": summary,
              "episodes": {name: _plain(values)
@@ -45,8 +48,11 @@ def write_evaluation(directory, result, summary, metadata):
              "trajectories": {name: _plain(values)
                               for name, values in result["trajectories"].items()
                               if name != "qpos"}}
-  json_path = os.path.join(directory, "evaluation.json")
-  _write_atomically(json_path, json.dumps(payload, separators=(",", ":")))
+  json_path = os.path.join(directory, "evaluation.json.gz")
+  _write_atomically(json_path, gzip.compress(
+      json.dumps(payload, separators=(",", ":")).encode(), mtime=0))
+  _write_atomically(os.path.join(directory, "summary.json"),
+                    json.dumps({"metadata": metadata, "summary": summary}, indent=1))
   title = f"{metadata.get('policy', 'policy')}, {metadata.get('ranges')} ranges"
   table = markdown_table(summary, title, metadata.get("thesis_policy"),
                          metadata.get("ranges"))
@@ -56,8 +62,10 @@ def write_evaluation(directory, result, summary, metadata):
 
 
 def load_evaluation(path):
-  """An evaluation.json as written by `write_evaluation`, arrays as numpy."""
-  with open(path) as file:
+  """An evaluation.json.gz (or a plain .json) as written by
+  `write_evaluation`, arrays as numpy."""
+  opener = gzip.open if str(path).endswith(".gz") else open
+  with opener(path, "rt") as file:
     payload = json.load(file)
   for group in ("episodes", "trajectories"):
     payload[group] = {name: np.array(values, dtype=float if group == "trajectories"
@@ -79,8 +87,8 @@ def _plain(values):
   return np.where(np.isnan(rounded), None, rounded).tolist()
 
 
-def _write_atomically(path, text):
+def _write_atomically(path, content):
   temporary = path + ".tmp"
-  with open(temporary, "w") as file:
-    file.write(text)
+  with open(temporary, "wb" if isinstance(content, bytes) else "w") as file:
+    file.write(content)
   os.replace(temporary, path)
