@@ -26,10 +26,11 @@ from torchrl.objectives.value import GAE
 from torchrl.record.loggers import CSVLogger, WandbLogger
 
 from agile_rl.envs import make_env
+from agile_rl.envs.factory import load_start_state_dicts, start_state_dicts
 from agile_rl.evaluation import run_episodes, summarize
 from agile_rl.objectives.checkpoint import load_checkpoint, save_checkpoint
 from agile_rl.objectives.config import PPOConfig
-from agile_rl.objectives.curriculum import GateAngleCurriculum
+from agile_rl.objectives.curriculum import CURRICULA
 from agile_rl.objectives.networks import GaussianHead, make_actor_critic
 from agile_rl.objectives.policy import DeterministicPolicy
 from agile_rl.transforms.episode import CRASHED, NOT_PASSED, SUCCESS
@@ -77,10 +78,10 @@ def train(config, resume=None, recipe="ppo"):
   # --- envs and networks -----------------------------------------------------
   env = make_env(config.num_envs, config.num_workers, reward=config.reward,
                  ranges=config.ranges, seed=config.seed)
-  # Beyond the thesis: widen the gate's start angles as the policy succeeds.
+  # Beyond the thesis: widen the start ranges as the policy succeeds.
   curriculum = None
-  if config.curriculum == "gate_angle":
-    curriculum = GateAngleCurriculum(
+  if config.curriculum != "none":
+    curriculum = CURRICULA[config.curriculum](
         config.ranges, start=config.curriculum_start, step=config.curriculum_step,
         promote_at=config.curriculum_promote_at)
     env.base_env.set_ranges(curriculum.ranges)
@@ -118,6 +119,13 @@ def train(config, resume=None, recipe="ppo"):
     if curriculum is not None and "curriculum" in state:
       curriculum.load_state_dict(state["curriculum"])
       env.base_env.set_ranges(curriculum.ranges)
+    # The envs' start-state samplers and kept gate angles: the resumed run
+    # draws the starts the interrupted one would have (every episode restarts).
+    if "start_states" in state:
+      try:
+        load_start_state_dicts(env.base_env, state["start_states"])
+      except ValueError as error:  # resumed with other num_envs/num_workers/seed
+        tqdm.tqdm.write(f"start states drawn afresh: {error}")
     torch.set_rng_state(state["torch_rng"])
 
   def checkpoint(path):
@@ -127,6 +135,7 @@ def train(config, resume=None, recipe="ppo"):
         "iteration": iteration, "frames": frames, "lr": lr,
         "best_success": best_success, "torch_rng": torch.get_rng_state(),
         "wall_time": wall_time, "evaluations": evaluations,
+        "start_states": start_state_dicts(env.base_env),
         **({"curriculum": curriculum.state_dict()} if curriculum else {})})
 
   # --- logging ------------------------------------------------------------------
@@ -234,7 +243,8 @@ def train(config, resume=None, recipe="ppo"):
       if curriculum is not None:
         if curriculum.update((outcome == SUCCESS).sum(), ended.sum()):
           env.base_env.set_ranges(curriculum.ranges)
-        values["train/curriculum_gate_angle"] = curriculum.bound
+        values["train/curriculum_level"] = curriculum.level
+        values["train/curriculum_gate_angle"] = curriculum.gate_angle_bound
       log(values, frames)
       progress.update(batch.numel())
       progress.set_postfix(steps_per_s=f"{values['train/env_steps_per_s']:,.0f}",

@@ -5,7 +5,7 @@ import pytest
 
 from agile_rl.envs import BatchedGateEnv
 from agile_rl.envs.initial_state import RANGES
-from agile_rl.objectives.curriculum import GateAngleCurriculum
+from agile_rl.objectives.curriculum import GateAngleCurriculum, StartCurriculum
 
 
 def test_promotes_when_the_window_succeeds_and_stops_at_the_preset():
@@ -43,4 +43,32 @@ def test_env_draws_new_kept_angles_from_new_ranges():
   first = env.reset()["gate", "angle"].numpy()
   assert np.abs(first).max() <= 0.1
   np.testing.assert_array_equal(env.reset()["gate", "angle"].numpy(), first)  # kept
+  env.close()
+
+
+def test_start_curriculum_widens_gate_and_drone_ranges_from_the_axis():
+  curriculum = StartCurriculum("train", start=0.0, step=0.5, promote_at=0.6,
+                               window=2, min_episodes=10)
+  first = curriculum.ranges
+  assert first.gate_angle == (0.0, 0.0)  # the gate hangs still
+  assert first.drone_y == (0.0, 0.0) and first.drone_z == (0.0, 0.0)  # on its axis
+  assert first.drone_x == RANGES["train"].drone_x  # every distance from the start
+  assert not curriculum.update(5, 10)  # 50 %
+  assert curriculum.update(7, 10)  # 12 of 20
+  assert curriculum.ranges.drone_z == pytest.approx((-0.75, 0.25))
+  assert curriculum.gate_angle_bound == pytest.approx(np.pi / 4)
+  assert curriculum.update(10, 10) and curriculum.done
+  assert curriculum.ranges == RANGES["train"]
+  with pytest.raises(ValueError, match="curriculum_start"):
+    StartCurriculum(start=-0.1)
+
+
+def test_env_starts_on_the_gate_axis_at_the_first_level():
+  env = BatchedGateEnv(32, ranges="train", training=True, seed=0)
+  env.set_ranges(StartCurriculum("train").ranges)
+  start = env.reset()
+  np.testing.assert_array_equal(start["gate", "angle"].numpy(), 0.0)
+  position = start["drone", "position"].numpy()
+  np.testing.assert_allclose(position[:, 1:], [[0.0, 3.0]] * 32, atol=1e-6)
+  assert position[:, 0].min() < -1.0 and position[:, 0].max() > 0.0
   env.close()

@@ -9,6 +9,7 @@ from torchrl.envs.utils import check_env_specs
 
 from agile_rl.envs import (RANGES, BatchedGateEnv, ComposerGateEnv,
                            make_base_env, make_composer_env)
+from agile_rl.envs.factory import load_start_state_dicts, start_state_dicts
 from agile_rl.envs.crazyflie import HOVER_ROTOR_THRUST, MAX_ROTOR_THRUST
 from agile_rl.envs.initial_state import DRONE_NOMINAL_POSITION
 
@@ -135,6 +136,39 @@ def test_two_stage_scheme_keeps_gate_angles_in_training_only():
   training.set_seed(5)
   torch.testing.assert_close(training.reset()["gate", "angle"],
                              first_t["gate", "angle"])
+
+
+def _partial_reset(env, ids):
+  reset = torch.zeros(env.batch_size + (1,), dtype=torch.bool)
+  reset.view(-1, 1)[ids] = True
+  return env.reset(TensorDict({"_reset": reset}, env.batch_size))
+
+
+@pytest.mark.parametrize("num_workers", [1, 2])
+def test_saved_start_state_samplers_continue_the_run(num_workers):
+  """A checkpoint's start-state samplers: an env made afresh with the same
+  seed and loaded with them draws what the saved env draws next (drone starts
+  and kept gate angles), not what a fresh env draws."""
+  def make():
+    return make_base_env(16, num_workers, seed=3, training=True)
+  run, fresh, resumed = make(), make(), make()
+  for env in (run, fresh, resumed):
+    env.reset()
+  for ids in ([0, 5, 9], [5, 12, 15]):  # episodes end at different times
+    _partial_reset(run, ids)
+  saved = start_state_dicts(run)
+  assert len(saved) == num_workers
+  load_start_state_dicts(resumed, saved)
+  expected, drawn, afresh = run.reset(), resumed.reset(), fresh.reset()
+  torch.testing.assert_close(drawn["drone", "position"], expected["drone", "position"])
+  torch.testing.assert_close(drawn["gate", "angle"], expected["gate", "angle"])
+  assert not torch.equal(afresh["drone", "position"], expected["drone", "position"])
+  # another seed's samplers are refused, and the env is left as it was
+  other = make_base_env(16, num_workers, seed=4, training=True)
+  with pytest.raises(ValueError, match="num_envs, num_workers or seed"):
+    load_start_state_dicts(other, saved)
+  for env in (run, fresh, resumed, other):
+    env.close()
 
 
 def test_composer_two_stage_scheme():

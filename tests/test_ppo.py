@@ -64,7 +64,15 @@ def test_recipe_smoke_and_resume(recipe, tmp_path, sync_run):
                       "--resume", checkpoint)
   assert result.returncode == 0, result.stderr[-3000:]
   assert frames_logged(run_dir, name) == [512, 1024, 1536, 2048, 2560, 3072]
-  assert load_checkpoint(checkpoint)["frames"] == 3072
+  resumed = load_checkpoint(checkpoint)
+  assert resumed["frames"] == 3072
+  # the envs' samplers went on from the checkpoint's: each simulation keeps
+  # its gate angle, and its random state moved on
+  (before,), (after,) = state["start_states"], resumed["start_states"]
+  assert torch.isfinite(before["kept_gate_angle"]).all()
+  torch.testing.assert_close(after["kept_gate_angle"], before["kept_gate_angle"])
+  assert not (torch.equal(after["positions"], before["positions"])
+              and torch.equal(after["keys"], before["keys"]))
 
 
 def test_first_minibatch_kl_is_zero(sync_run):

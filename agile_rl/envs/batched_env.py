@@ -167,6 +167,43 @@ class BatchedGateEnv(EnvBase):
       self._kept_gate_angle[ids] = angles
     return positions, angles
 
+  def start_state_dict(self):
+    """What draws this env's future start states, as tensors (a checkpoint
+    loads it with weights_only=True): each simulation's numpy MT19937 state
+    and its kept gate angle [rad] (NaN: none yet), with the simulations' seeds
+    that identify the env."""
+    states = [random_state.get_state() for random_state in self._random_states]
+    return {
+        "simulation_seeds": torch.as_tensor(self.simulation_seeds.astype(np.int64)),
+        "keys": torch.as_tensor(np.stack([s[1] for s in states]).astype(np.int64)),
+        "positions": torch.as_tensor([s[2] for s in states], dtype=torch.int64),
+        "has_gauss": torch.as_tensor([s[3] for s in states], dtype=torch.int64),
+        "cached_gaussian": torch.as_tensor([s[4] for s in states], dtype=torch.float64),
+        "kept_gate_angle": torch.as_tensor(self._kept_gate_angle.copy()),
+    }
+
+  def load_start_state_dict(self, states):
+    """Restores `start_state_dict()`, or picks this env's own from a list of
+    them (one per worker of a `ParallelEnv`; each worker finds its own by its
+    simulations' seeds), so that a resumed run draws the start states the
+    interrupted one would have. Raises ValueError if none matches."""
+    own = self.simulation_seeds.astype(np.int64)
+    for state in ([states] if isinstance(states, dict) else states):
+      seeds = state["simulation_seeds"].numpy()
+      if seeds.shape == own.shape and (seeds == own).all():
+        break
+    else:
+      raise ValueError(
+          f"no saved start-state sampler matches this env ({self.num_envs} "
+          "simulations and their seeds): it was saved by an env of another "
+          "num_envs, num_workers or seed")
+    keys = state["keys"].numpy().astype(np.uint32)
+    for i, random_state in enumerate(self._random_states):
+      random_state.set_state(("MT19937", keys[i], int(state["positions"][i]),
+                              int(state["has_gauss"][i]),
+                              float(state["cached_gaussian"][i])))
+    self._kept_gate_angle[:] = state["kept_gate_angle"].numpy()
+
   def set_ranges(self, ranges):
     """Draws later episodes from `ranges` ("train", "test" or a `StartRanges`).
     In the two-stage training scheme every simulation forgets its kept gate

@@ -49,3 +49,25 @@ def make_base_env(num_envs, num_workers=1, ranges="train", seed=None,
   if seed is not None:
     env.set_seed(seed)
   return env
+
+
+def start_state_dicts(base_env):
+  """The start-state samplers of `make_base_env`'s env, one dict per process
+  (`BatchedGateEnv.start_state_dict`): for a checkpoint."""
+  states = base_env.start_state_dict()  # a ParallelEnv asks each worker
+  return states if isinstance(states, list) else [states]
+
+
+def load_start_state_dicts(base_env, states):
+  """Restores `start_state_dicts(...)` into an env made with the same
+  num_envs, num_workers and seed; ValueError (before any worker changes) if
+  the saved samplers are not this env's."""
+  own = start_state_dicts(base_env)
+  saved = {tuple(s["simulation_seeds"].tolist()) for s in states}
+  if len(states) != len(own) or any(
+      tuple(s["simulation_seeds"].tolist()) not in saved for s in own):
+    raise ValueError(
+        f"the saved start-state samplers ({len(states)} processes) are not "
+        f"this env's ({len(own)} processes): saved with another num_envs, "
+        "num_workers or seed")
+  base_env.load_start_state_dict(list(states))

@@ -69,14 +69,17 @@ class PPOConfig:
 
   # --- evaluation, logging, checkpoints -------------------------------------------
   curriculum: str = "none"
-  """"none": the thesis's set-up, the full gate start-angle range from the
-  first iteration. "gate_angle": `GateAngleCurriculum`, start angles within
+  """"none": the thesis's set-up, the full start ranges from the first
+  iteration. "gate_angle": `GateAngleCurriculum`, gate start angles within
   ±curriculum_start rad, widened by curriculum_step each time the training
-  success rate reaches curriculum_promote_at (beyond the thesis; one worker)."""
+  success rate reaches curriculum_promote_at. "start_state": `StartCurriculum`,
+  the gate's angle and the drone's y, z ranges scaled by a level from
+  curriculum_start to 1 (beyond the thesis; one worker)."""
   curriculum_start: float = 0.1
-  """First gate start-angle bound of the curriculum [rad]."""
+  """First level: the gate start-angle bound [rad] ("gate_angle"), or the
+  fraction of the ranges ("start_state")."""
   curriculum_step: float = 0.15
-  """Increment of the bound at each promotion [rad]."""
+  """Increment of the level at each promotion (its units as curriculum_start)."""
   curriculum_promote_at: float = 0.7
   """Training success rate (over the last 10 iterations' ended episodes) that promotes."""
   eval_every: int = 50
@@ -102,7 +105,7 @@ class PPOConfig:
     from agile_rl.objectives.networks import DISTRIBUTIONS
     choices = {"reward": tuple(REWARDS), "ranges": tuple(RANGES),
                "distribution": DISTRIBUTIONS, "logger": ("wandb", "csv"),
-               "curriculum": ("none", "gate_angle")}
+               "curriculum": ("none", "gate_angle", "start_state")}
     for name, allowed in choices.items():
       if getattr(self, name) not in allowed:
         raise ValueError(f"{name}={getattr(self, name)!r}; allowed values: "

@@ -1,10 +1,17 @@
-"""`GateAngleCurriculum`: widen the gate's start-angle range as the policy succeeds.
+"""Curricula over the start states: widen them as the policy succeeds.
 
-Beyond the thesis (it trains on the full range from the start). A gate
-released near the bottom barely swings, and there the sync and target terms
-agree (the ring centre hangs on the line to the target), so flying through
-the centre, and its bonus, are found early; each promotion then asks for a
-faster swing, up to the full range.
+Beyond the thesis (it trains on the full ranges from the start). Both
+curricula share one promotion rule (`_SuccessCurriculum`): a level is kept
+until the training episodes that ended over the last `window` iterations (at
+least `min_episodes` of them) succeed at the rate `promote_at`.
+
+- `GateAngleCurriculum`: only the gate's start angle widens; a gate released
+  near the bottom barely swings.
+- `StartCurriculum`: the gate's start angle and the drone's y and z offsets
+  widen together from zero. At level 0 the gate hangs still and the drone
+  starts on the gate's axis (y = 0, z = 3 m), so the straight flight to the
+  target passes the ring centre and earns the bonus; each level asks for a
+  faster swing and a start further off the axis.
 """
 
 import dataclasses
@@ -12,11 +19,56 @@ import dataclasses
 from agile_rl.envs.initial_state import start_ranges
 
 
-class GateAngleCurriculum:
+class _SuccessCurriculum:
+  """The promotion rule; subclasses define `final`, `ranges` and the level's units."""
+
+  final = 1.0
+
+  def __init__(self, start, step, promote_at, window, min_episodes):
+    if not 0 <= start <= self.final:
+      raise ValueError(f"curriculum_start={start!r}; allowed values: "
+                       f"[0, {self.final:.4f}]")
+    if not step > 0:
+      raise ValueError(f"curriculum_step={step!r}; allowed values: > 0")
+    if not 0 < promote_at <= 1:
+      raise ValueError(f"curriculum_promote_at={promote_at!r}; allowed values: (0, 1]")
+    self.level = float(start)
+    self.step, self.promote_at = float(step), float(promote_at)
+    self.window, self.min_episodes = int(window), int(min_episodes)
+    self._successes, self._episodes = [], []
+
+  @property
+  def done(self):
+    return self.level >= self.final
+
+  def update(self, successes, episodes):
+    """Counts one iteration's ended episodes; True when it promoted."""
+    if self.done:
+      return False
+    self._successes = (self._successes + [int(successes)])[-self.window:]
+    self._episodes = (self._episodes + [int(episodes)])[-self.window:]
+    total = sum(self._episodes)
+    if total < self.min_episodes or sum(self._successes) < self.promote_at * total:
+      return False
+    self.level = min(self.final, self.level + self.step)
+    self._successes, self._episodes = [], []  # measure the new level afresh
+    return True
+
+  def state_dict(self):
+    return {"level": self.level, "successes": list(self._successes),
+            "episodes": list(self._episodes)}
+
+  def load_state_dict(self, state):
+    # "bound": checkpoints written before the level was named so
+    self.level = float(state["level"] if "level" in state else state["bound"])
+    self._successes = list(state["successes"])
+    self._episodes = list(state["episodes"])
+
+
+class GateAngleCurriculum(_SuccessCurriculum):
   """Start angles theta0 in [-a, a] rad with a = `start`, raised by `step`
-  (capped at the preset's own bound) each time the success rate of the
-  training episodes that ended over the last `window` iterations (at least
-  `min_episodes` of them) reaches `promote_at`.
+  (capped at the preset's own bound) at each promotion; the drone's ranges
+  are the preset's throughout.
 
   Args:
     ranges: the preset ("train", "test" or a `StartRanges`) whose drone
@@ -30,47 +82,59 @@ class GateAngleCurriculum:
                window=10, min_episodes=200):
     self.base = start_ranges(ranges)
     self.final = float(self.base.gate_angle[1])
-    if not 0 < start <= self.final:
-      raise ValueError(f"curriculum_start={start!r}; allowed values: (0, {self.final:.4f}]")
-    if not step > 0:
-      raise ValueError(f"curriculum_step={step!r}; allowed values: > 0")
-    if not 0 < promote_at <= 1:
-      raise ValueError(f"curriculum_promote_at={promote_at!r}; allowed values: (0, 1]")
-    self.bound = float(start)
-    self.step, self.promote_at = float(step), float(promote_at)
-    self.window, self.min_episodes = int(window), int(min_episodes)
-    self._successes, self._episodes = [], []
+    if start == 0:
+      raise ValueError(f"curriculum_start={start!r}; allowed values: "
+                       f"(0, {self.final:.4f}]")
+    super().__init__(start, step, promote_at, window, min_episodes)
 
   @property
-  def done(self):
-    return self.bound >= self.final
+  def bound(self):
+    """The current gate start-angle bound [rad]."""
+    return self.level
+
+  @property
+  def gate_angle_bound(self):
+    return self.level
 
   @property
   def ranges(self):
     """The current level's `StartRanges`."""
     low, high = self.base.gate_angle
-    return dataclasses.replace(self.base, gate_angle=(max(low, -self.bound),
-                                                      min(high, self.bound)))
+    return dataclasses.replace(self.base, gate_angle=(max(low, -self.level),
+                                                      min(high, self.level)))
 
-  def update(self, successes, episodes):
-    """Counts one iteration's ended episodes; True when it promoted."""
-    if self.done:
-      return False
-    self._successes = (self._successes + [int(successes)])[-self.window:]
-    self._episodes = (self._episodes + [int(episodes)])[-self.window:]
-    total = sum(self._episodes)
-    if total < self.min_episodes or sum(self._successes) < self.promote_at * total:
-      return False
-    self.bound = min(self.final, self.bound + self.step)
-    self._successes, self._episodes = [], []  # measure the new level afresh
-    return True
 
-  def state_dict(self):
-    return {"bound": self.bound, "successes": list(self._successes),
-            "episodes": list(self._episodes)}
+class StartCurriculum(_SuccessCurriculum):
+  """Level l in [0, 1] scales the preset's gate start-angle range and the
+  drone's y and z offset ranges (l = 0: gate at rest, drone on the gate's
+  axis); the drone's x range is the preset's at every level, so the distance
+  to the gate, and the time to meet it, vary from the start.
 
-  def load_state_dict(self, state):
-    self.bound = float(state["bound"])
-    self._successes = list(state["successes"])
-    self._episodes = list(state["episodes"])
+  Args:
+    ranges: the preset ("train", "test" or a `StartRanges`) of level 1.
+    start, step: first level and its increment (fractions of the preset).
+    promote_at, window, min_episodes: as `GateAngleCurriculum`.
+  """
 
+  def __init__(self, ranges="train", start=0.0, step=0.1, promote_at=0.6,
+               window=10, min_episodes=200):
+    self.base = start_ranges(ranges)
+    super().__init__(start, step, promote_at, window, min_episodes)
+
+  @property
+  def gate_angle_bound(self):
+    """The current gate start-angle bound [rad]."""
+    return self.level * float(self.base.gate_angle[1])
+
+  @property
+  def ranges(self):
+    """The current level's `StartRanges`."""
+    def scaled(interval):
+      return (self.level * interval[0], self.level * interval[1])
+    return dataclasses.replace(self.base, gate_angle=scaled(self.base.gate_angle),
+                               drone_y=scaled(self.base.drone_y),
+                               drone_z=scaled(self.base.drone_z))
+
+
+CURRICULA = {"gate_angle": GateAngleCurriculum, "start_state": StartCurriculum}
+"""The curricula `PPOConfig.curriculum` names."""
