@@ -2,21 +2,25 @@
 
     python recipes/ppo_sync_plus.py [--help]
 
-The same loop, reward and evaluation as recipes/ppo_sync.py (the faithful
-recipe), plus a curriculum over the start states (`--curriculum start_state`,
-agile_rl/objectives/curriculum.py): training starts with the gate hanging
-still and the drone on the gate's axis, where flying straight to the target
-passes the ring centre; each time 60 % of the training episodes (stochastic
-actions) succeed, the gate's start angle and the drone's y and z ranges widen
-by a tenth of the preset's, up to the full ranges. [128, 128] networks: twice
-the steps per second of the thesis's [256, 256, 128] here, and enough for
-the hover (SPEC section 9). The periodic evaluation always uses the full
-ranges. docs/learning.md compares it with the faithful recipe.
+The same loop and evaluation as recipes/ppo_sync.py (the faithful recipe),
+with three changes, each measured in docs/learning.md:
+
+- reward "sync_progress": the sync reward plus `GateProgress`, 10 per metre of
+  approach to the ring centre until the gate bonus is paid (a potential, so
+  flying around the gate earns nothing that flying through it does not);
+- a curriculum over the start states (`--curriculum start_state`,
+  agile_rl/objectives/curriculum.py): training starts with the gate hanging
+  still and the drone on the gate's axis; each time 60 % of the training
+  episodes (stochastic actions) succeed, the gate's start angle and the
+  drone's y and z ranges widen by a tenth of the preset's, up to the full
+  ranges. The periodic evaluation always uses the full ranges;
+- [128, 128] networks: twice the steps per second of the thesis's
+  [256, 256, 128] here, and enough for the hover (SPEC section 9).
 """
 
 from ppo import main
 
 if __name__ == "__main__":
-  main("ppo_sync_plus", reward="sync", curriculum="start_state",
+  main("ppo_sync_plus", reward="sync_progress", curriculum="start_state",
        curriculum_start=0.0, curriculum_step=0.1, curriculum_promote_at=0.6,
        actor_hidden=(128, 128), critic_hidden=(128, 128))

@@ -9,7 +9,8 @@ from torchrl.envs.utils import check_env_specs
 from agile_rl.envs import StartRanges, make_env
 from agile_rl.envs.initial_state import TARGET_POSITION
 from agile_rl.transforms.rewards import (GATE_BONUS_PAID_KEY, GateBonus,
-                                         SyncReward, TargetReward, make_reward)
+                                         GateProgress, SyncReward, TargetReward,
+                                         make_reward)
 from agile_rl.transforms.ctbr import C_MAX
 from agile_rl.envs.crazyflie import GRAVITY
 
@@ -63,6 +64,20 @@ def test_gate_bonus_term_pays_once():
   assert bonus.term(outside, state([2.0, 0.101, 3.0])).item() == 0.0
 
 
+def test_gate_progress_pays_the_approach_until_the_bonus():
+  progress = GateProgress(scale=10.0)
+  unpaid = torch.zeros(1, 1, dtype=torch.bool)
+  before = state([0.0, 0.0, 3.0]).set(GATE_BONUS_PAID_KEY, unpaid)
+  # 0.5 m closer to the ring centre at (2, 0, 3): +5
+  assert progress.term(before, state([0.5, 0.0, 3.0])).item() == pytest.approx(5.0)
+  # away from it: the same, negative; the gate's own motion counts too
+  assert progress.term(before, state([-0.5, 0.0, 3.0])).item() == pytest.approx(-5.0)
+  assert progress.term(before, state([0.0, 0.0, 3.0], gate=(1.5, 0, 3))).item() \
+      == pytest.approx(5.0)
+  paid = state([2.05, 0.0, 3.0]).set(GATE_BONUS_PAID_KEY, ~unpaid)
+  assert progress.term(paid, state([3.0, 0.0, 3.0])).item() == 0.0  # after the bonus
+
+
 AT_THE_GATE = StartRanges(gate_angle=(0.0, 0.0), drone_x=(2.0, 2.0),
                           drone_y=(0.0, 0.0), drone_z=(0.0, 0.0))
 """Starts the drone level at the resting ring's centre, (2, 0, 3)."""
@@ -108,14 +123,15 @@ def test_gate_bonus_once_per_episode_and_per_env_on_partial_reset(num_workers):
   env.close()
 
 
-@pytest.mark.parametrize("reward", ["target", "sparse", "sync"])
+@pytest.mark.parametrize("reward", ["target", "sparse", "sync", "sync_progress"])
 @pytest.mark.parametrize("num_workers", [1, 2])
 def test_check_env_specs_make_env(reward, num_workers):
   env = make_env(4, num_workers, reward=reward, seed=0)
   check_env_specs(env)
   assert set(env.observation_spec["reward_terms"].keys()) == {
       "target": {"target"}, "sparse": {"target", "gate"},
-      "sync": {"target", "gate", "sync"}}[reward]
+      "sync": {"target", "gate", "sync"},
+      "sync_progress": {"target", "gate", "sync", "progress"}}[reward]
   env.close()
 
 

@@ -9,7 +9,8 @@ import typing
 class PPOConfig:
   # --- task -------------------------------------------------------------------
   reward: str = "sync"
-  """Reward function: "target", "sparse" or "sync" (thesis section 3.3)."""
+  """Reward function: "target", "sparse" or "sync" (thesis section 3.3), or
+  "sync_progress" (sync plus an approach term, beyond the thesis)."""
   ranges: str = "train"
   """Start ranges of training: "train" or "test"."""
   seed: int = 0

@@ -4,7 +4,8 @@
   rates) to the base env's four rotor thrusts [N].
 - `GateObservation`: the policy's 19-number "observation".
 - `TargetReward`, `GateBonus`, `SyncReward` and `make_reward(name)`: the
-  thesis's reward terms and its three reward functions.
+  thesis's reward terms and its three reward functions; `GateProgress`, a
+  dense approach term beyond the thesis ("sync_progress").
 - `EpisodeStats`: steps, return, traversal and each episode's outcome.
 """
 
@@ -12,11 +13,12 @@ from agile_rl.transforms.ctbr import CTBRController
 from agile_rl.transforms.episode import OUTCOMES, EpisodeStats
 from agile_rl.transforms.observation import (OBSERVATION_LAYOUT,
                                              OBSERVATION_SIZE, GateObservation)
-from agile_rl.transforms.rewards import (REWARDS, GateBonus, RewardTerm,
-                                         SyncReward, TargetReward, make_reward)
+from agile_rl.transforms.rewards import (REWARDS, GateBonus, GateProgress,
+                                         RewardTerm, SyncReward, TargetReward,
+                                         make_reward)
 
 __all__ = [
-    "CTBRController", "EpisodeStats", "GateBonus", "GateObservation",
+    "CTBRController", "EpisodeStats", "GateBonus", "GateObservation", "GateProgress",
     "OBSERVATION_LAYOUT", "OBSERVATION_SIZE", "OUTCOMES", "REWARDS",
     "RewardTerm", "SyncReward", "TargetReward", "make_reward",
 ]

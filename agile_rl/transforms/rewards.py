@@ -147,16 +147,47 @@ class SyncReward(RewardTerm):
     return _inverse_square(offset[..., 1:2]) + _inverse_square(offset[..., 2:3])
 
 
+GATE_PROGRESS_SCALE = 10.0
+"""Reward per metre of approach to the ring centre in `GateProgress`."""
+
+
+class GateProgress(RewardTerm):
+  """r_progress = scale (d_before - d_after) until the gate bonus is paid, 0
+  after; d = |p_gate - p_drone| [m], the distance to the ring centre before
+  and after the step. Beyond the thesis (reward "sync_progress"): a dense pull
+  toward the ring centre, the potential -scale d, so an episode's sum is
+  scale (d_start - d_bonus) and flying around the gate earns nothing that
+  flying through it does not. It reads the bonus memory ``("gate_bonus",
+  "paid")`` of the step's start, so it pays the step that earns the bonus.
+  """
+
+  name = "progress"
+
+  def __init__(self, scale=GATE_PROGRESS_SCALE):
+    super().__init__()
+    self.scale = float(scale)
+
+  def term(self, tensordict, next_tensordict):
+    def distance(td):
+      return torch.linalg.vector_norm(
+          td.get(("gate", "position")) - td.get(("drone", "position")),
+          dim=-1, keepdim=True)
+    paid = tensordict.get(GATE_BONUS_PAID_KEY)
+    return (~paid) * self.scale * (distance(tensordict) - distance(next_tensordict))
+
+
 REWARDS = {
     "target": (TargetReward,),
     "sparse": (TargetReward, GateBonus),
     "sync": (TargetReward, GateBonus, SyncReward),
+    # beyond the thesis: recipes/ppo_sync_plus.py
+    "sync_progress": (TargetReward, GateBonus, SyncReward, GateProgress),
 }
 
 
 def make_reward(name):
-  """The thesis's reward function `name` ("target", "sparse" or "sync") as a
-  `Compose` of its terms."""
+  """The reward function `name` as a `Compose` of its terms: the thesis's
+  "target", "sparse" or "sync", or "sync_progress" (sync + `GateProgress`)."""
   if name not in REWARDS:
     raise ValueError(f"reward={name!r}; allowed values: "
                      f"{', '.join(map(repr, REWARDS))}")
