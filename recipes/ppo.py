@@ -81,10 +81,16 @@ def train(config, resume=None, recipe="ppo"):
   # Beyond the thesis: widen the start ranges as the policy succeeds.
   curriculum = None
   if config.curriculum != "none":
+    options = ({"ghost_gate": config.curriculum_ghost_gate}
+               if config.curriculum == "start_state" else {})
     curriculum = CURRICULA[config.curriculum](
         config.ranges, start=config.curriculum_start, step=config.curriculum_step,
-        promote_at=config.curriculum_promote_at)
+        promote_at=config.curriculum_promote_at, **options)
+  def apply_curriculum():
     env.base_env.set_ranges(curriculum.ranges)
+    env.base_env.set_gate_collisions(curriculum.gate_collides)
+  if curriculum is not None:
+    apply_curriculum()
   actor, critic, observation_norm = make_actor_critic(
       config.actor_hidden, config.critic_hidden,
       distribution=config.distribution, initial_log_std=config.initial_log_std)
@@ -118,7 +124,7 @@ def train(config, resume=None, recipe="ppo"):
     evaluations = state.get("evaluations", 0)
     if curriculum is not None and "curriculum" in state:
       curriculum.load_state_dict(state["curriculum"])
-      env.base_env.set_ranges(curriculum.ranges)
+      apply_curriculum()
     # The envs' start-state samplers and kept gate angles: the resumed run
     # draws the starts the interrupted one would have (every episode restarts).
     if "start_states" in state:
@@ -242,9 +248,10 @@ def train(config, resume=None, recipe="ppo"):
         })
       if curriculum is not None:
         if curriculum.update((outcome == SUCCESS).sum(), ended.sum()):
-          env.base_env.set_ranges(curriculum.ranges)
+          apply_curriculum()
         values["train/curriculum_level"] = curriculum.level
         values["train/curriculum_gate_angle"] = curriculum.gate_angle_bound
+        values["train/curriculum_gate_collides"] = float(curriculum.gate_collides)
       log(values, frames)
       progress.update(batch.numel())
       progress.set_postfix(steps_per_s=f"{values['train/env_steps_per_s']:,.0f}",

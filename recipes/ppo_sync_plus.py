@@ -13,7 +13,10 @@ with three changes, each measured in docs/learning.md:
   still and the drone on the gate's axis; each time 60 % of the training
   episodes (stochastic actions) succeed, the gate's start angle and the
   drone's y and z ranges widen by a tenth of the preset's, up to the full
-  ranges. The periodic evaluation always uses the full ranges;
+  ranges. At the first level the gate does not collide (a "ghost gate",
+  `--curriculum-ghost-gate`), so the flight through the ring is learned before
+  a wobbly policy learns that the ring's surroundings end episodes. The
+  periodic evaluation always uses the full ranges and a solid gate;
 - [128, 128] networks: twice the steps per second of the thesis's
   [256, 256, 128] here, and enough for the hover (SPEC section 9).
 """
@@ -23,4 +26,5 @@ from ppo import main
 if __name__ == "__main__":
   main("ppo_sync_plus", reward="sync_progress", curriculum="start_state",
        curriculum_start=0.0, curriculum_step=0.1, curriculum_promote_at=0.6,
+       curriculum_ghost_gate=True,
        actor_hidden=(128, 128), critic_hidden=(128, 128))

@@ -63,6 +63,14 @@ def test_start_curriculum_widens_gate_and_drone_ranges_from_the_axis():
     StartCurriculum(start=-0.1)
 
 
+def test_ghost_gate_only_at_the_first_level():
+  curriculum = StartCurriculum("train", step=0.5, window=1, min_episodes=1,
+                               ghost_gate=True)
+  assert not curriculum.gate_collides
+  assert curriculum.update(1, 1) and curriculum.gate_collides
+  assert StartCurriculum("train").gate_collides  # off unless asked for
+
+
 def test_env_starts_on_the_gate_axis_at_the_first_level():
   env = BatchedGateEnv(32, ranges="train", training=True, seed=0)
   env.set_ranges(StartCurriculum("train").ranges)

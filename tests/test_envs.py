@@ -212,6 +212,26 @@ def test_crash_terminates(start, thrust, why):
     assert 1 - 2 * (previous[1] ** 2 + previous[2] ** 2) >= 0
 
 
+def test_gate_collisions_can_be_turned_off_and_on():
+  """Hovering on the ring's tube (its top, (2, 0, 3.3)): a contact, a crash
+  at the first step; with the gate's collisions off, 30 steps of hover."""
+  env = BatchedGateEnv(2, seed=0, dtype=torch.float64)
+  env.reset()
+  on_the_ring = np.array([[2.0, 0.0, 3.3], [2.0, 0.0, 3.3]])
+  env.set_start_states([0, 1], on_the_ring, [0.0, 0.0])
+  out = fly(env, [HOVER] * 30)
+  assert len(out) == 1 and out[0]["terminated"].all()
+  env.set_gate_collisions(False)
+  assert not env.gate_collides
+  env.set_start_states([0, 1], on_the_ring, [0.0, 0.0])
+  out = fly(env, [HOVER] * 30)
+  assert len(out) == 30 and not out[-1]["done"].any()
+  env.set_gate_collisions(True)
+  env.set_start_states([0, 1], on_the_ring, [0.0, 0.0])
+  assert fly(env, [HOVER] * 30)[0]["terminated"].all()
+  env.close()
+
+
 @pytest.mark.parametrize("field, value", [("qvel", np.nan), ("qpos", np.inf),
                                           ("qpos", 1e12)])
 def test_diverging_simulation_is_reset_and_reported_as_a_crash(field, value):

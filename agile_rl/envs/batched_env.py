@@ -98,6 +98,8 @@ class BatchedGateEnv(EnvBase):
     drone = self._physics.bind(task.drone_joint)
     hinge = self._physics.bind(task.gate.hinge)
     self._drone_qpos = int(drone.qposadr)
+    self._collision_geom = int(self._physics.bind(task.drone.collision_geom).element_id)
+    self._gate_collides = True
     self._hinge_qpos = int(hinge.qposadr)
     self._sensor_columns = {
         key: slice(model.sensor(name).adr[0], model.sensor(name).adr[0] + size)
@@ -210,6 +212,27 @@ class BatchedGateEnv(EnvBase):
     angle and draws a new one at its next reset; running episodes go on."""
     self.task.ranges = ranges
     self._kept_gate_angle[:] = np.nan
+
+  @property
+  def gate_collides(self):
+    """False after `set_gate_collisions(False)`."""
+    return self._gate_collides
+
+  def set_gate_collisions(self, enabled):
+    """Whether the drone collides with the gate, in every simulation. Off (a
+    curriculum's first level, beyond the thesis), the drone's collision sphere
+    touches nothing: it flies through bar and ring as through air, and no
+    contact ends an episode; the other crashes still do. The first call that
+    turns them off gives the two contact fields per-simulation values
+    (`Batch.expand`); the default, colliding, never does."""
+    enabled = bool(enabled)
+    if enabled == self._gate_collides:
+      return
+    geom = self._collision_geom
+    for field in ("geom_contype", "geom_conaffinity"):
+      values = self._batch.expand(field)
+      values[:, geom] = getattr(self.model, field)[geom] if enabled else 0
+    self._gate_collides = enabled
 
   def set_start_states(self, ids, drone_positions, gate_angles):
     """Puts simulations `ids` at rest: the drone level at `drone_positions`

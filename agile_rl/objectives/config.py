@@ -81,6 +81,9 @@ class PPOConfig:
   fraction of the ranges ("start_state")."""
   curriculum_step: float = 0.15
   """Increment of the level at each promotion (its units as curriculum_start)."""
+  curriculum_ghost_gate: bool = False
+  """"start_state" only: at the first level the gate does not collide with
+  the drone; solid from the first promotion on."""
   curriculum_promote_at: float = 0.7
   """Training success rate (over the last 10 iterations' ended episodes) that promotes."""
   eval_every: int = 50

@@ -23,6 +23,8 @@ class _SuccessCurriculum:
   """The promotion rule; subclasses define `final`, `ranges` and the level's units."""
 
   final = 1.0
+  gate_collides = True
+  """Whether the drone collides with the gate at the current level."""
 
   def __init__(self, start, step, promote_at, window, min_episodes):
     if not 0 <= start <= self.final:
@@ -114,12 +116,22 @@ class StartCurriculum(_SuccessCurriculum):
     ranges: the preset ("train", "test" or a `StartRanges`) of level 1.
     start, step: first level and its increment (fractions of the preset).
     promote_at, window, min_episodes: as `GateAngleCurriculum`.
+    ghost_gate: at the first level the gate does not collide with the drone
+      (`BatchedGateEnv.set_gate_collisions`): the straight flight through the
+      ring is learned before a wobbly policy can learn that the ring's
+      surroundings end episodes; from the first promotion on it is solid.
   """
 
   def __init__(self, ranges="train", start=0.0, step=0.1, promote_at=0.6,
-               window=10, min_episodes=200):
+               window=10, min_episodes=200, ghost_gate=False):
     self.base = start_ranges(ranges)
+    self.first_level = float(start)
+    self.ghost_gate = bool(ghost_gate)
     super().__init__(start, step, promote_at, window, min_episodes)
+
+  @property
+  def gate_collides(self):
+    return not (self.ghost_gate and self.level <= self.first_level)
 
   @property
   def gate_angle_bound(self):
