@@ -27,6 +27,7 @@ from torchrl.record.loggers import CSVLogger, WandbLogger
 
 from agile_rl.envs import make_env
 from agile_rl.envs.factory import load_start_state_dicts, start_state_dicts
+from agile_rl.envs.termination import MAX_EPISODE_STEPS
 from agile_rl.evaluation import run_episodes, summarize
 from agile_rl.objectives.checkpoint import load_checkpoint, save_checkpoint
 from agile_rl.objectives.config import PPOConfig
@@ -85,7 +86,10 @@ def train(config, resume=None, recipe="ppo"):
                if config.curriculum == "start_state" else {})
     curriculum = CURRICULA[config.curriculum](
         config.ranges, start=config.curriculum_start, step=config.curriculum_step,
-        promote_at=config.curriculum_promote_at, **options)
+        promote_at=config.curriculum_promote_at,
+        # the episodes that end in the first 700 steps after a promotion
+        # began at the previous level: not counted
+        settle=-(-MAX_EPISODE_STEPS // config.horizon), **options)
   def apply_curriculum():
     env.base_env.set_ranges(curriculum.ranges)
     env.base_env.set_gate_collisions(curriculum.gate_collides)

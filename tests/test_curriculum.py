@@ -80,3 +80,13 @@ def test_env_starts_on_the_gate_axis_at_the_first_level():
   np.testing.assert_allclose(position[:, 1:], [[0.0, 3.0]] * 32, atol=1e-6)
   assert position[:, 0].min() < -1.0 and position[:, 0].max() > 0.0
   env.close()
+
+
+def test_promotion_waits_for_the_new_levels_episodes():
+  curriculum = StartCurriculum("train", step=0.1, window=1, min_episodes=1,
+                               settle=3)
+  assert curriculum.update(1, 1)  # 0 -> 0.1
+  # three iterations of episodes begun at level 0: not counted
+  assert not any(curriculum.update(1, 1) for _ in range(3))
+  assert curriculum.level == pytest.approx(0.1)
+  assert curriculum.update(1, 1) and curriculum.level == pytest.approx(0.2)

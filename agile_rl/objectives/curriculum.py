@@ -26,7 +26,7 @@ class _SuccessCurriculum:
   gate_collides = True
   """Whether the drone collides with the gate at the current level."""
 
-  def __init__(self, start, step, promote_at, window, min_episodes):
+  def __init__(self, start, step, promote_at, window, min_episodes, settle):
     if not 0 <= start <= self.final:
       raise ValueError(f"curriculum_start={start!r}; allowed values: "
                        f"[0, {self.final:.4f}]")
@@ -37,7 +37,9 @@ class _SuccessCurriculum:
     self.level = float(start)
     self.step, self.promote_at = float(step), float(promote_at)
     self.window, self.min_episodes = int(window), int(min_episodes)
+    self.settle = int(settle)
     self._successes, self._episodes = [], []
+    self._settling = 0
 
   @property
   def done(self):
@@ -47,6 +49,9 @@ class _SuccessCurriculum:
     """Counts one iteration's ended episodes; True when it promoted."""
     if self.done:
       return False
+    if self._settling > 0:  # episodes begun at the last level still end
+      self._settling -= 1
+      return False
     self._successes = (self._successes + [int(successes)])[-self.window:]
     self._episodes = (self._episodes + [int(episodes)])[-self.window:]
     total = sum(self._episodes)
@@ -54,17 +59,19 @@ class _SuccessCurriculum:
       return False
     self.level = min(self.final, self.level + self.step)
     self._successes, self._episodes = [], []  # measure the new level afresh
+    self._settling = self.settle
     return True
 
   def state_dict(self):
     return {"level": self.level, "successes": list(self._successes),
-            "episodes": list(self._episodes)}
+            "episodes": list(self._episodes), "settling": self._settling}
 
   def load_state_dict(self, state):
     # "bound": checkpoints written before the level was named so
     self.level = float(state["level"] if "level" in state else state["bound"])
     self._successes = list(state["successes"])
     self._episodes = list(state["episodes"])
+    self._settling = int(state.get("settling", 0))
 
 
 class GateAngleCurriculum(_SuccessCurriculum):
@@ -78,16 +85,19 @@ class GateAngleCurriculum(_SuccessCurriculum):
     start, step: first bound and its increment [rad].
     promote_at: success rate in (0, 1] that promotes.
     window, min_episodes: iterations and episodes the rate is measured over.
+    settle: iterations after a promotion that are not counted: the episodes
+      that end then began at the previous level (one episode's length in
+      iterations, 700 / horizon, counts only the new level's).
   """
 
   def __init__(self, ranges="train", start=0.1, step=0.15, promote_at=0.8,
-               window=10, min_episodes=200):
+               window=10, min_episodes=200, settle=0):
     self.base = start_ranges(ranges)
     self.final = float(self.base.gate_angle[1])
     if start == 0:
       raise ValueError(f"curriculum_start={start!r}; allowed values: "
                        f"(0, {self.final:.4f}]")
-    super().__init__(start, step, promote_at, window, min_episodes)
+    super().__init__(start, step, promote_at, window, min_episodes, settle)
 
   @property
   def bound(self):
@@ -115,7 +125,7 @@ class StartCurriculum(_SuccessCurriculum):
   Args:
     ranges: the preset ("train", "test" or a `StartRanges`) of level 1.
     start, step: first level and its increment (fractions of the preset).
-    promote_at, window, min_episodes: as `GateAngleCurriculum`.
+    promote_at, window, min_episodes, settle: as `GateAngleCurriculum`.
     ghost_gate: at the first level the gate does not collide with the drone
       (`BatchedGateEnv.set_gate_collisions`): the straight flight through the
       ring is learned before a wobbly policy can learn that the ring's
@@ -123,11 +133,11 @@ class StartCurriculum(_SuccessCurriculum):
   """
 
   def __init__(self, ranges="train", start=0.0, step=0.1, promote_at=0.6,
-               window=10, min_episodes=200, ghost_gate=False):
+               window=10, min_episodes=200, settle=0, ghost_gate=False):
     self.base = start_ranges(ranges)
     self.first_level = float(start)
     self.ghost_gate = bool(ghost_gate)
-    super().__init__(start, step, promote_at, window, min_episodes)
+    super().__init__(start, step, promote_at, window, min_episodes, settle)
 
   @property
   def gate_collides(self):
