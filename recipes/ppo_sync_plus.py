@@ -6,8 +6,8 @@ The same loop and evaluation as recipes/ppo_sync.py (the faithful recipe),
 with three changes, each measured in docs/learning.md:
 
 - reward "sync_progress": the sync reward plus `GateProgress`, 10 per metre of
-  approach to the ring centre until the gate bonus is paid (a potential, so
-  flying around the gate earns nothing that flying through it does not);
+  approach to the ring centre before the gate plane and the bonus (a
+  potential, so passing beside the ring earns less than passing through it);
 - a curriculum over the start states (`--curriculum start_state`,
   agile_rl/objectives/curriculum.py): training starts with the gate hanging
   still and the drone on the gate's axis; each time 60 % of the training

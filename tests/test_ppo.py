@@ -75,6 +75,21 @@ def test_recipe_smoke_and_resume(recipe, tmp_path, sync_run):
               and torch.equal(after["keys"], before["keys"]))
 
 
+def test_sync_plus_recipe_runs_its_curriculum(tmp_path):
+  """ppo_sync_plus's real path: reward sync_progress, the start curriculum at
+  its first level with the ghost gate, all logged and checkpointed."""
+  result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "1024")
+  assert result.returncode == 0, result.stderr[-3000:]
+  state = load_checkpoint(os.path.join(tmp_path, "ppo_sync_plus_s0", "checkpoint.pt"))
+  assert state["config"]["reward"] == "sync_progress"
+  assert state["config"]["curriculum"] == "start_state"
+  assert state["curriculum"]["level"] == 0.0
+  scalars = os.path.join(tmp_path, "ppo_sync_plus_s0", "scalars", "train")
+  with open(os.path.join(scalars, "curriculum_gate_collides.csv")) as file:
+    assert [line.split(",")[1].strip() for line in file] == ["0.0", "0.0"]
+  assert os.path.isfile(os.path.join(scalars, "reward_progress.csv"))
+
+
 def test_first_minibatch_kl_is_zero(sync_run):
   path = os.path.join(sync_run, "ppo_sync_s0", "scalars", "train",
                       "kl_first_minibatch.csv")

@@ -152,13 +152,17 @@ GATE_PROGRESS_SCALE = 10.0
 
 
 class GateProgress(RewardTerm):
-  """r_progress = scale (d_before - d_after) until the gate bonus is paid, 0
-  after; d = |p_gate - p_drone| [m], the distance to the ring centre before
-  and after the step. Beyond the thesis (reward "sync_progress"): a dense pull
-  toward the ring centre, the potential -scale d, so an episode's sum is
-  scale (d_start - d_bonus) and flying around the gate earns nothing that
-  flying through it does not. It reads the bonus memory ``("gate_bonus",
-  "paid")`` of the step's start, so it pays the step that earns the bonus.
+  """r_progress = scale (d_before - d_after) on the steps that start before
+  the gate plane (drone x < ring centre x) and before the gate bonus is paid,
+  0 otherwise; d = |p_gate - p_drone| [m], the distance to the ring centre
+  before and after the step. Beyond the thesis (reward "sync_progress"): a
+  dense pull toward the ring centre, the potential -scale d, so an approach
+  sums to scale (d_start - d at the plane): passing beside the ring earns less
+  than passing through it. Behind the plane it pays nothing, so a drone that
+  missed the centre is not pulled back to the gate (a first version was, and
+  its policies flipped braking behind the gate). It reads the bonus memory
+  ``("gate_bonus", "paid")`` of the step's start, so it pays the step that
+  earns the bonus.
   """
 
   name = "progress"
@@ -173,7 +177,10 @@ class GateProgress(RewardTerm):
           td.get(("gate", "position")) - td.get(("drone", "position")),
           dim=-1, keepdim=True)
     paid = tensordict.get(GATE_BONUS_PAID_KEY)
-    return (~paid) * self.scale * (distance(tensordict) - distance(next_tensordict))
+    before_plane = (tensordict.get(("drone", "position"))[..., :1]
+                    < tensordict.get(("gate", "position"))[..., :1])
+    return ((~paid) & before_plane) * self.scale * (
+        distance(tensordict) - distance(next_tensordict))
 
 
 REWARDS = {
