@@ -159,8 +159,8 @@ class GateProgress(RewardTerm):
   dense pull toward the ring centre, the potential -scale d, so an approach
   sums to scale (d_start - d at the plane): passing beside the ring earns less
   than passing through it. Behind the plane it pays nothing, so a drone that
-  missed the centre is not pulled back to the gate (a first version was, and
-  its policies flipped braking behind the gate). It reads the bonus memory
+  missed the centre is not pulled back to the gate, or charged for flying on
+  to the target. It reads the bonus memory
   ``("gate_bonus", "paid")`` of the step's start, so it pays the step that
   earns the bonus.
   """
