@@ -122,11 +122,6 @@ class Crazyflie(composer.Entity):
     return self._mjcf_root
 
   @property
-  def collision_geom(self):
-    """The collision sphere, the only geom of the drone that touches anything."""
-    return self._collision
-
-  @property
   def body(self):
     """The rigid body that carries mass, rotors and sensors."""
     return self._body
@@ -138,6 +133,7 @@ class Crazyflie(composer.Entity):
 
   @property
   def collision_geom(self):
+    """The collision sphere, the only geom of the drone that touches anything."""
     return self._collision
 
   @property
