@@ -177,7 +177,8 @@ class BatchedGateEnv(EnvBase):
     states = [random_state.get_state() for random_state in self._random_states]
     return {
         "simulation_seeds": torch.as_tensor(self.simulation_seeds.astype(np.int64)),
-        "keys": torch.as_tensor(np.stack([s[1] for s in states]).astype(np.int64)),
+        # the uint32 key words as int32 bits: torch has no uint32 to save
+        "keys": torch.as_tensor(np.stack([s[1] for s in states]).view(np.int32)),
         "positions": torch.as_tensor([s[2] for s in states], dtype=torch.int64),
         "has_gauss": torch.as_tensor([s[3] for s in states], dtype=torch.int64),
         "cached_gaussian": torch.as_tensor([s[4] for s in states], dtype=torch.float64),
@@ -199,7 +200,7 @@ class BatchedGateEnv(EnvBase):
           f"no saved start-state sampler matches this env ({self.num_envs} "
           "simulations and their seeds): it was saved by an env of another "
           "num_envs, num_workers or seed")
-    keys = state["keys"].numpy().astype(np.uint32)
+    keys = state["keys"].numpy().view(np.uint32)
     for i, random_state in enumerate(self._random_states):
       random_state.set_state(("MT19937", keys[i], int(state["positions"][i]),
                               int(state["has_gauss"][i]),
