@@ -6,11 +6,11 @@ The same loop and evaluation as recipes/ppo_sync.py (the faithful recipe),
 with three changes, each measured in docs/learning.md:
 
 - reward "sync_progress": the sync reward plus `GateProgress`, 10 per metre of
-  approach to the ring centre before the gate plane and the bonus (a
-  potential, so passing beside the ring earns less than passing through it);
+  approach to the ring centre until the gate bonus is paid (a potential, so
+  flying around the gate earns nothing that flying through it does not);
 - a curriculum over the start states (`--curriculum start_state`,
   agile_rl/objectives/curriculum.py): training starts with the gate hanging
-  still and the drone on the gate's axis; each time 60 % of the training
+  still and the drone on the gate's axis; each time 40 % of the training
   episodes (stochastic actions) succeed, the gate's start angle and the
   drone's y and z ranges widen by a tenth of the preset's, up to the full
   ranges. At the first level the gate does not collide (a "ghost gate",
@@ -25,6 +25,6 @@ from ppo import main
 
 if __name__ == "__main__":
   main("ppo_sync_plus", reward="sync_progress", curriculum="start_state",
-       curriculum_start=0.0, curriculum_step=0.1, curriculum_promote_at=0.6,
+       curriculum_start=0.0, curriculum_step=0.1, curriculum_promote_at=0.4,
        curriculum_ghost_gate=True,
        actor_hidden=(128, 128), critic_hidden=(128, 128))

@@ -74,14 +74,13 @@ def test_gate_progress_pays_the_approach_until_the_bonus():
   assert progress.term(before, state([-0.5, 0.0, 3.0])).item() == pytest.approx(-5.0)
   assert progress.term(before, state([0.0, 0.0, 3.0], gate=(1.5, 0, 3))).item() \
       == pytest.approx(5.0)
-  paid = state([1.95, 0.0, 3.0]).set(GATE_BONUS_PAID_KEY, ~unpaid)
-  assert progress.term(paid, state([1.0, 0.0, 3.0])).item() == 0.0  # after the bonus
-  # behind the gate plane, bonus or not, nothing: a miss is not pulled back
-  behind = state([2.5, 0.5, 3.0]).set(GATE_BONUS_PAID_KEY, unpaid)
-  assert progress.term(behind, state([3.5, 0.5, 3.0])).item() == 0.0
-  # the step that crosses the plane still counts
-  crossing = state([1.9, 0.0, 3.0]).set(GATE_BONUS_PAID_KEY, unpaid)
-  assert progress.term(crossing, state([2.05, 0.0, 3.0])).item() == pytest.approx(0.5)
+  paid = state([2.05, 0.0, 3.0]).set(GATE_BONUS_PAID_KEY, ~unpaid)
+  assert progress.term(paid, state([3.0, 0.0, 3.0])).item() == 0.0  # after the bonus
+  # a miss: flying on behind the plane, without the bonus, is charged
+  missed = state([2.5, 0.5, 3.0]).set(GATE_BONUS_PAID_KEY, unpaid)
+  farther = np.hypot(1.5, 0.5) - np.hypot(0.5, 0.5)
+  assert progress.term(missed, state([3.5, 0.5, 3.0])).item() \
+      == pytest.approx(-10 * farther)
 
 
 AT_THE_GATE = StartRanges(gate_angle=(0.0, 0.0), drone_x=(2.0, 2.0),

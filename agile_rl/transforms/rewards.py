@@ -152,15 +152,16 @@ GATE_PROGRESS_SCALE = 10.0
 
 
 class GateProgress(RewardTerm):
-  """r_progress = scale (d_before - d_after) on the steps that start before
-  the gate plane (drone x < ring centre x) and before the gate bonus is paid,
-  0 otherwise; d = |p_gate - p_drone| [m], the distance to the ring centre
-  before and after the step. Beyond the thesis (reward "sync_progress"): a
-  dense pull toward the ring centre, the potential -scale d, so an approach
-  sums to scale (d_start - d at the plane): passing beside the ring earns less
-  than passing through it. Behind the plane it pays nothing, so a drone that
-  missed the centre is not pulled back to the gate, or charged for flying on
-  to the target. It reads the bonus memory
+  """r_progress = scale (d_before - d_after) until the gate bonus is paid, 0
+  after; d = |p_gate - p_drone| [m], the distance to the ring centre before
+  and after the step. Beyond the thesis (reward "sync_progress"): a dense pull
+  toward the ring centre, the potential -scale d, so an episode's sum is
+  scale (d_start - d_end) without the bonus and scale (d_start - d_bonus) with
+  it: flying around the gate, or past it outside the bonus sphere, earns
+  nothing that flying through its centre does not, and a miss is charged for
+  the distance it then puts between drone and gate. (Paying only before the
+  gate plane, so that a miss is not charged, let the policy return to flying
+  around the ring: run 2f of docs/learning.md.) It reads the bonus memory
   ``("gate_bonus", "paid")`` of the step's start, so it pays the step that
   earns the bonus.
   """
@@ -177,10 +178,7 @@ class GateProgress(RewardTerm):
           td.get(("gate", "position")) - td.get(("drone", "position")),
           dim=-1, keepdim=True)
     paid = tensordict.get(GATE_BONUS_PAID_KEY)
-    before_plane = (tensordict.get(("drone", "position"))[..., :1]
-                    < tensordict.get(("gate", "position"))[..., :1])
-    return ((~paid) & before_plane) * self.scale * (
-        distance(tensordict) - distance(next_tensordict))
+    return (~paid) * self.scale * (distance(tensordict) - distance(next_tensordict))
 
 
 REWARDS = {
