@@ -90,3 +90,11 @@ def test_promotion_waits_for_the_new_levels_episodes():
   assert not any(curriculum.update(1, 1) for _ in range(3))
   assert curriculum.level == pytest.approx(0.1)
   assert curriculum.update(1, 1) and curriculum.level == pytest.approx(0.2)
+
+
+def test_ghost_gate_needs_the_start_curriculum():
+  from agile_rl.objectives.config import PPOConfig
+  with pytest.raises(ValueError, match="curriculum_ghost_gate=True needs curriculum='start_state'"):
+    PPOConfig(curriculum="gate_angle", curriculum_ghost_gate=True)
+  assert PPOConfig(curriculum="start_state", curriculum_start=0.0,
+                   curriculum_ghost_gate=True).curriculum_ghost_gate

@@ -123,6 +123,9 @@ class PPOConfig:
     if self.num_envs % self.num_workers:
       raise ValueError(f"num_envs={self.num_envs} is not divisible by "
                        f"num_workers={self.num_workers}")
+    if self.curriculum_ghost_gate and self.curriculum != "start_state":
+      raise ValueError(f"curriculum_ghost_gate=True needs curriculum='start_state' "
+                       f"(got {self.curriculum!r})")
     if self.curriculum != "none" and self.num_workers != 1:
       raise ValueError(f"curriculum={self.curriculum!r} needs num_workers=1 "
                        f"(got {self.num_workers})")

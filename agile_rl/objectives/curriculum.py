@@ -100,13 +100,11 @@ class GateAngleCurriculum(_SuccessCurriculum):
     super().__init__(start, step, promote_at, window, min_episodes, settle)
 
   @property
-  def bound(self):
-    """The current gate start-angle bound [rad]."""
+  def gate_angle_bound(self):
+    """The current gate start-angle bound [rad]: the level itself."""
     return self.level
 
-  @property
-  def gate_angle_bound(self):
-    return self.level
+  bound = gate_angle_bound  # its name before StartCurriculum came
 
   @property
   def ranges(self):
