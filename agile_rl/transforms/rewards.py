@@ -27,11 +27,15 @@ GATE_BONUS = 100.0
 GATE_BONUS_PAID_KEY = ("gate_bonus", "paid")
 
 
+def gate_distance(drone_position, gate_position):
+  """|p_gate - p_drone| [m], world-frame positions [m] (..., 3) -> (..., 1)."""
+  return torch.linalg.vector_norm(gate_position - drone_position, dim=-1,
+                                  keepdim=True)
+
+
 def within_gate(drone_position, gate_position, radius=GATE_RADIUS):
   """True where the drone is within `radius` [m] of the ring centre, (..., 1)."""
-  distance = torch.linalg.vector_norm(gate_position - drone_position, dim=-1,
-                                      keepdim=True)
-  return distance <= radius
+  return gate_distance(drone_position, gate_position) <= radius
 
 
 def _inverse_square(x):
@@ -174,9 +178,7 @@ class GateProgress(RewardTerm):
 
   def term(self, tensordict, next_tensordict):
     def distance(td):
-      return torch.linalg.vector_norm(
-          td.get(("gate", "position")) - td.get(("drone", "position")),
-          dim=-1, keepdim=True)
+      return gate_distance(td.get(("drone", "position")), td.get(("gate", "position")))
     paid = tensordict.get(GATE_BONUS_PAID_KEY)
     return (~paid) * self.scale * (distance(tensordict) - distance(next_tensordict))
 
