@@ -82,17 +82,19 @@ def train(config, resume=None, recipe="ppo"):
   # Beyond the thesis: widen the start ranges as the policy succeeds.
   curriculum = None
   if config.curriculum != "none":
-    options = ({"ghost_gate": config.curriculum_ghost_gate}
+    options = ({"ghost_gate": config.curriculum_ghost_gate,
+                "ghost_widening": config.curriculum_ghost_widening}
                if config.curriculum == "start_state" else {})
     curriculum = CURRICULA[config.curriculum](
         config.ranges, start=config.curriculum_start, step=config.curriculum_step,
         promote_at=config.curriculum_promote_at,
+        demote_at=config.curriculum_demote_at,
         # the episodes that end in the first 700 steps after a promotion
         # began at the previous level: not counted
         settle=-(-MAX_EPISODE_STEPS // config.horizon), **options)
   def apply_curriculum():
     env.base_env.set_ranges(curriculum.ranges)
-    env.base_env.set_gate_collisions(curriculum.gate_collides)
+    env.base_env.set_gate_solid_fraction(curriculum.gate_solid_fraction)
   if curriculum is not None:
     apply_curriculum()
   actor, critic, observation_norm = make_actor_critic(
@@ -251,11 +253,22 @@ def train(config, resume=None, recipe="ppo"):
             "train/episode_length": batch["next", "episode", "step_count"][ended].float().mean().item(),
         })
       if curriculum is not None:
-        if curriculum.update((outcome == SUCCESS).sum(), ended.sum()):
+        # while the gate is solid in a part of the simulations, that part
+        # judges the level (the ghost gate's successes come without risk)
+        judged = ended
+        if 0 < curriculum.gate_solid_fraction < 1:
+          judged = ended & torch.as_tensor(env.base_env.gate_solid)[:, None]
+          if judged.any():
+            values["train/success_rate_solid_gate"] = (
+                batch["next", "episode", "outcome"].squeeze(-1)[judged] == SUCCESS
+            ).float().mean().item()
+        judged_outcome = batch["next", "episode", "outcome"].squeeze(-1)[judged]
+        if curriculum.update((judged_outcome == SUCCESS).sum(), judged.sum()):
           apply_curriculum()
         values["train/curriculum_level"] = curriculum.level
         values["train/curriculum_gate_angle"] = curriculum.gate_angle_bound
         values["train/curriculum_gate_collides"] = float(curriculum.gate_collides)
+        values["train/curriculum_gate_solid_fraction"] = curriculum.gate_solid_fraction
       log(values, frames)
       progress.update(batch.numel())
       progress.set_postfix(steps_per_s=f"{values['train/env_steps_per_s']:,.0f}",

@@ -96,5 +96,39 @@ def test_ghost_gate_needs_the_start_curriculum():
   from agile_rl.objectives.config import PPOConfig
   with pytest.raises(ValueError, match="curriculum_ghost_gate=True needs curriculum='start_state'"):
     PPOConfig(curriculum="gate_angle", curriculum_ghost_gate=True)
+  with pytest.raises(ValueError, match="curriculum_ghost_widening=True needs"):
+    PPOConfig(curriculum="none", curriculum_ghost_widening=True)
+  with pytest.raises(ValueError, match="exclude each other"):
+    PPOConfig(curriculum="start_state", curriculum_start=0.0,
+              curriculum_ghost_gate=True, curriculum_ghost_widening=True)
+  with pytest.raises(ValueError, match="curriculum_demote_at=0.8"):
+    PPOConfig(curriculum="start_state", curriculum_demote_at=0.8)
   assert PPOConfig(curriculum="start_state", curriculum_start=0.0,
                    curriculum_ghost_gate=True).curriculum_ghost_gate
+
+
+def test_ghost_widening_widens_without_collisions_then_solidifies():
+  curriculum = StartCurriculum("train", step=0.5, window=1, min_episodes=1,
+                               ghost_widening=True)
+  levels = []
+  while not curriculum.done:
+    levels.append((curriculum.range_scale, curriculum.gate_solid_fraction))
+    assert curriculum.update(1, 1)
+  assert levels == [(0.0, 0.0), (0.5, 0.0), (1.0, 0.0), (1.0, 0.5)]
+  assert curriculum.gate_collides and curriculum.ranges == RANGES["train"]
+  with pytest.raises(ValueError, match="exclude each other"):
+    StartCurriculum(ghost_gate=True, ghost_widening=True)
+
+
+def test_demotes_after_a_whole_failing_window_not_below_the_first_level():
+  curriculum = StartCurriculum("train", start=0.1, step=0.1, promote_at=0.5,
+                               window=2, min_episodes=10, demote_at=0.2)
+  assert not curriculum.update(0, 100)  # a first level is never left downward
+  assert not curriculum.update(0, 100) and curriculum.level == pytest.approx(0.1)
+  assert curriculum.update(100, 100) and curriculum.level == pytest.approx(0.2)
+  assert not curriculum.update(10, 100)  # 10 % but half a window
+  assert not curriculum.update(30, 100)  # 20 % over the window: stays
+  assert curriculum.update(0, 100)  # 15 % over the window: down
+  assert curriculum.level == pytest.approx(0.1)
+  with pytest.raises(ValueError, match="curriculum_demote_at"):
+    StartCurriculum(promote_at=0.4, demote_at=0.4)

@@ -232,6 +232,23 @@ def test_gate_collisions_can_be_turned_off_and_on():
   env.close()
 
 
+def test_gate_solid_in_a_share_of_the_simulations():
+  """A solid fraction of 0.5 over 4 simulations on the ring's tube: the first
+  two crash at the first step, the other two hover on; bad fractions are named."""
+  env = BatchedGateEnv(4, seed=0, dtype=torch.float64)
+  env.reset()
+  env.set_gate_solid_fraction(0.5)
+  np.testing.assert_array_equal(env.gate_solid, [True, True, False, False])
+  assert not env.gate_collides and env.gate_solid_fraction == 0.5
+  env.set_start_states(np.arange(4), np.array([[2.0, 0.0, 3.3]] * 4), [0.0] * 4)
+  first = fly(env, [HOVER])[0]
+  np.testing.assert_array_equal(first["terminated"].reshape(-1).numpy(),
+                                [True, True, False, False])
+  with pytest.raises(ValueError, match=r"fraction=1.5; allowed values: \[0, 1\]"):
+    env.set_gate_solid_fraction(1.5)
+  env.close()
+
+
 @pytest.mark.parametrize("field, value", [("qvel", np.nan), ("qpos", np.inf),
                                           ("qpos", 1e12)])
 def test_diverging_simulation_is_reset_and_reported_as_a_crash(field, value):

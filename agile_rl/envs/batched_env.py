@@ -99,7 +99,7 @@ class BatchedGateEnv(EnvBase):
     hinge = self._physics.bind(task.gate.hinge)
     self._drone_qpos = int(drone.qposadr)
     self._collision_geom = int(self._physics.bind(task.drone.collision_geom).element_id)
-    self._gate_collides = True
+    self._gate_solid_fraction = 1.0
     self._hinge_qpos = int(hinge.qposadr)
     self._sensor_columns = {
         key: slice(model.sensor(name).adr[0], model.sensor(name).adr[0] + size)
@@ -216,24 +216,47 @@ class BatchedGateEnv(EnvBase):
 
   @property
   def gate_collides(self):
-    """False after `set_gate_collisions(False)`."""
-    return self._gate_collides
+    """True when the drone collides with the gate in every simulation (the
+    default and the thesis's); False after `set_gate_collisions(False)` or a
+    `set_gate_solid_fraction` below 1."""
+    return self._gate_solid_fraction == 1.0
+
+  @property
+  def gate_solid_fraction(self):
+    """The share of the simulations in which the drone collides with the gate."""
+    return self._gate_solid_fraction
+
+  @property
+  def gate_solid(self):
+    """Per simulation, whether the drone collides with the gate: bool (num_envs,)."""
+    return np.arange(self.num_envs) < int(round(self._gate_solid_fraction * self.num_envs))
 
   def set_gate_collisions(self, enabled):
     """Whether the drone collides with the gate, in every simulation. Off (a
     curriculum's first level, beyond the thesis), the drone's collision sphere
     touches nothing: it flies through bar and ring as through air, and no
-    contact ends an episode; the other crashes still do. The first call that
-    turns them off gives the two contact fields per-simulation values
-    (`Batch.expand`); the default, colliding, never does."""
-    enabled = bool(enabled)
-    if enabled == self._gate_collides:
+    contact ends an episode; the other crashes still do."""
+    self.set_gate_solid_fraction(1.0 if enabled else 0.0)
+
+  def set_gate_solid_fraction(self, fraction):
+    """The drone collides with the gate in simulations 0 .. round(fraction *
+    num_envs) - 1 and flies through it in the others (a curriculum that makes
+    a ghost gate solid by degrees, beyond the thesis). The observation does not
+    say which, so one policy serves both. The first call below 1 gives the two
+    contact fields per-simulation values (`Batch.expand`); the default,
+    colliding everywhere, never does."""
+    fraction = float(fraction)
+    if not 0.0 <= fraction <= 1.0:
+      raise ValueError(f"fraction={fraction!r}; allowed values: [0, 1]")
+    if fraction == self._gate_solid_fraction:
       return
+    self._gate_solid_fraction = fraction
+    solid = self.gate_solid
     geom = self._collision_geom
     for field in ("geom_contype", "geom_conaffinity"):
       values = self._batch.expand(field)
-      values[:, geom] = getattr(self.model, field)[geom] if enabled else 0
-    self._gate_collides = enabled
+      values[solid, geom] = getattr(self.model, field)[geom]
+      values[~solid, geom] = 0
 
   def set_start_states(self, ids, drone_positions, gate_angles):
     """Puts simulations `ids` at rest: the drone level at `drone_positions`

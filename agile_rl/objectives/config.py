@@ -84,8 +84,15 @@ class PPOConfig:
   curriculum_ghost_gate: bool = False
   """"start_state" only: at the first level the gate does not collide with
   the drone; solid from the first promotion on."""
+  curriculum_ghost_widening: bool = False
+  """"start_state" only: the gate does not collide at any level up to the
+  full ranges; then it turns solid in a growing share of the simulations,
+  curriculum_step more at each promotion."""
   curriculum_promote_at: float = 0.7
   """Training success rate (over the last 10 iterations' ended episodes) that promotes."""
+  curriculum_demote_at: float = 0.0
+  """Training success rate under which 10 iterations demote by curriculum_step
+  (0: never)."""
   eval_every: int = 50
   """Iterations between deterministic evaluations (0: never)."""
   eval_episodes: int = 256
@@ -123,9 +130,17 @@ class PPOConfig:
     if self.num_envs % self.num_workers:
       raise ValueError(f"num_envs={self.num_envs} is not divisible by "
                        f"num_workers={self.num_workers}")
-    if self.curriculum_ghost_gate and self.curriculum != "start_state":
-      raise ValueError(f"curriculum_ghost_gate=True needs curriculum='start_state' "
-                       f"(got {self.curriculum!r})")
+    for name in ("curriculum_ghost_gate", "curriculum_ghost_widening"):
+      if getattr(self, name) and self.curriculum != "start_state":
+        raise ValueError(f"{name}=True needs curriculum='start_state' "
+                         f"(got {self.curriculum!r})")
+    if self.curriculum_ghost_gate and self.curriculum_ghost_widening:
+      raise ValueError("curriculum_ghost_gate=True and curriculum_ghost_widening"
+                       "=True exclude each other; allowed: one of them")
+    if not 0 <= self.curriculum_demote_at < self.curriculum_promote_at:
+      raise ValueError(f"curriculum_demote_at={self.curriculum_demote_at!r}; "
+                       f"allowed values: [0, curriculum_promote_at="
+                       f"{self.curriculum_promote_at!r})")
     if self.curriculum != "none" and self.num_workers != 1:
       raise ValueError(f"curriculum={self.curriculum!r} needs num_workers=1 "
                        f"(got {self.num_workers})")

@@ -20,13 +20,15 @@ from agile_rl.envs.initial_state import start_ranges
 
 
 class _SuccessCurriculum:
-  """The promotion rule; subclasses define `final`, `ranges` and the level's units."""
+  """The promotion (and demotion) rule; subclasses define `final`, `ranges`
+  and the level's units."""
 
   final = 1.0
-  gate_collides = True
-  """Whether the drone collides with the gate at the current level."""
+  gate_solid_fraction = 1.0
+  """Share of the simulations in which the drone collides with the gate."""
 
-  def __init__(self, start, step, promote_at, window, min_episodes, settle):
+  def __init__(self, start, step, promote_at, window, min_episodes, settle,
+               demote_at=0.0):
     if not 0 <= start <= self.final:
       raise ValueError(f"curriculum_start={start!r}; allowed values: "
                        f"[0, {self.final:.4f}]")
@@ -34,7 +36,11 @@ class _SuccessCurriculum:
       raise ValueError(f"curriculum_step={step!r}; allowed values: > 0")
     if not 0 < promote_at <= 1:
       raise ValueError(f"curriculum_promote_at={promote_at!r}; allowed values: (0, 1]")
-    self.level = float(start)
+    if not 0 <= demote_at < promote_at:
+      raise ValueError(f"curriculum_demote_at={demote_at!r}; allowed values: "
+                       f"[0, curriculum_promote_at={promote_at!r})")
+    self.level = self.first_level = float(start)
+    self.demote_at = float(demote_at)
     self.step, self.promote_at = float(step), float(promote_at)
     self.window, self.min_episodes = int(window), int(min_episodes)
     self.settle = int(settle)
@@ -45,8 +51,16 @@ class _SuccessCurriculum:
   def done(self):
     return self.level >= self.final
 
+  @property
+  def gate_collides(self):
+    """Whether the drone collides with the gate in every simulation."""
+    return self.gate_solid_fraction == 1.0
+
   def update(self, successes, episodes):
-    """Counts one iteration's ended episodes; True when it promoted."""
+    """Counts one iteration's ended episodes; True when the level changed:
+    up when the window's success rate reaches `promote_at`, down (not below
+    the first level) when it falls under `demote_at`, so a level that the
+    policy has forgotten is practised again."""
     if self.done:
       return False
     if self._settling > 0:  # episodes begun at the last level still end
@@ -54,10 +68,17 @@ class _SuccessCurriculum:
       return False
     self._successes = (self._successes + [int(successes)])[-self.window:]
     self._episodes = (self._episodes + [int(episodes)])[-self.window:]
-    total = sum(self._episodes)
-    if total < self.min_episodes or sum(self._successes) < self.promote_at * total:
+    total, succeeded = sum(self._episodes), sum(self._successes)
+    if total < self.min_episodes:
       return False
-    self.level = min(self.final, self.level + self.step)
+    if succeeded >= self.promote_at * total:
+      level = min(self.final, self.level + self.step)
+    elif (succeeded < self.demote_at * total and self.level > self.first_level
+          and len(self._episodes) == self.window):  # a whole window to demote
+      level = max(self.first_level, self.level - self.step)
+    else:
+      return False
+    self.level = round(level, 9)  # ten steps of 0.1 make 1.0, not 0.9999...
     self._successes, self._episodes = [], []  # measure the new level afresh
     self._settling = self.settle
     return True
@@ -88,16 +109,19 @@ class GateAngleCurriculum(_SuccessCurriculum):
     settle: iterations after a promotion that are not counted: the episodes
       that end then began at the previous level (one episode's length in
       iterations, 700 / horizon, counts only the new level's).
+    demote_at: success rate below which a whole window demotes by `step`
+      (not below `start`); 0: never.
   """
 
   def __init__(self, ranges="train", start=0.1, step=0.15, promote_at=0.8,
-               window=10, min_episodes=200, settle=0):
+               window=10, min_episodes=200, settle=0, demote_at=0.0):
     self.base = start_ranges(ranges)
     self.final = float(self.base.gate_angle[1])
     if start == 0:
       raise ValueError(f"curriculum_start={start!r}; allowed values: "
                        f"(0, {self.final:.4f}]")
-    super().__init__(start, step, promote_at, window, min_episodes, settle)
+    super().__init__(start, step, promote_at, window, min_episodes, settle,
+                     demote_at)
 
   @property
   def gate_angle_bound(self):
@@ -123,34 +147,54 @@ class StartCurriculum(_SuccessCurriculum):
   Args:
     ranges: the preset ("train", "test" or a `StartRanges`) of level 1.
     start, step: first level and its increment (fractions of the preset).
-    promote_at, window, min_episodes, settle: as `GateAngleCurriculum`.
+    promote_at, window, min_episodes, settle, demote_at: as
+      `GateAngleCurriculum`.
     ghost_gate: at the first level the gate does not collide with the drone
       (`BatchedGateEnv.set_gate_collisions`): the straight flight through the
       ring is learned before a wobbly policy can learn that the ring's
       surroundings end episodes; from the first promotion on it is solid.
+    ghost_widening: instead, the gate is a ghost at every level from the
+      first to 1 (the full ranges), and a second phase, levels 1 to 2, makes
+      it solid in a growing share of the simulations, l - 1, by `step` at each
+      promotion: the traversal is learned at every swing without risk, and the
+      risk comes by degrees to a policy that already earns the bonus.
   """
 
   def __init__(self, ranges="train", start=0.0, step=0.1, promote_at=0.6,
-               window=10, min_episodes=200, settle=0, ghost_gate=False):
+               window=10, min_episodes=200, settle=0, ghost_gate=False,
+               ghost_widening=False, demote_at=0.0):
+    if ghost_gate and ghost_widening:
+      raise ValueError("curriculum_ghost_gate and curriculum_ghost_widening "
+                       "exclude each other; allowed: one of them")
     self.base = start_ranges(ranges)
-    self.first_level = float(start)
     self.ghost_gate = bool(ghost_gate)
-    super().__init__(start, step, promote_at, window, min_episodes, settle)
+    self.ghost_widening = bool(ghost_widening)
+    self.final = 2.0 if self.ghost_widening else 1.0
+    super().__init__(start, step, promote_at, window, min_episodes, settle,
+                     demote_at)
 
   @property
-  def gate_collides(self):
-    return not (self.ghost_gate and self.level <= self.first_level)
+  def gate_solid_fraction(self):
+    if self.ghost_widening:
+      return min(1.0, max(0.0, round(self.level - 1.0, 9)))
+    return 0.0 if self.ghost_gate and self.level <= self.first_level else 1.0
+
+  @property
+  def range_scale(self):
+    """The fraction of the preset's gate-angle and drone y, z ranges in use."""
+    return min(1.0, self.level)
 
   @property
   def gate_angle_bound(self):
     """The current gate start-angle bound [rad]."""
-    return self.level * float(self.base.gate_angle[1])
+    return self.range_scale * float(self.base.gate_angle[1])
 
   @property
   def ranges(self):
     """The current level's `StartRanges`."""
+    scale = self.range_scale
     def scaled(interval):
-      return (self.level * interval[0], self.level * interval[1])
+      return (scale * interval[0], scale * interval[1])
     return dataclasses.replace(self.base, gate_angle=scaled(self.base.gate_angle),
                                drone_y=scaled(self.base.drone_y),
                                drone_z=scaled(self.base.drone_z))
