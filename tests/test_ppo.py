@@ -184,3 +184,27 @@ def test_learning_beats_the_random_policy(tmp_path):
   with open(path) as file:
     trained_return = float(file.read().strip().splitlines()[-1].split(",")[1])
   assert trained_return > 3 * random_return, (trained_return, random_return)
+
+
+def test_privileged_critic_reads_the_bonus_memory_and_the_swing():
+  """The asymmetric critic's value changes with the bonus memory and the
+  gate's angle (keys the actor never reads); the plain critic's does not."""
+  from agile_rl.objectives.networks import PRIVILEGED_KEYS, make_actor_critic
+  env = make_env(8, 1, reward="sync_progress", seed=0)
+  state = env.reset()
+  torch.manual_seed(0)
+  actor, privileged, _ = make_actor_critic((32,), (32,), privileged_critic=True)
+  _, plain, _ = make_actor_critic((32,), (32,))
+  assert set(PRIVILEGED_KEYS) <= set(privileged.in_keys)
+  assert set(actor.in_keys) == {"observation"}
+  paid = state.clone()
+  paid["gate_bonus", "paid"] = ~state["gate_bonus", "paid"]
+  swung = state.clone()
+  swung["gate", "angle"] = state["gate", "angle"] + 0.5
+  value = privileged(state.clone())["state_value"]
+  assert value.shape == (8, 1)
+  for changed in (paid, swung):
+    assert not torch.allclose(privileged(changed)["state_value"], value)
+    torch.testing.assert_close(plain(changed)["state_value"],
+                               plain(state.clone())["state_value"])
+  env.close()

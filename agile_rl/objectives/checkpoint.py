@@ -1,5 +1,6 @@
 """Checkpoints of a PPO run: data only (torch.load(weights_only=True)), written atomically."""
 
+import dataclasses
 import os
 import pickle
 import tempfile
@@ -12,7 +13,7 @@ REQUIRED = ("format", "config", "actor", "critic", "optimizer", "iteration",
             "frames", "lr", "torch_rng")
 # Config fields a checkpoint's networks depend on: resuming with others fails.
 ARCHITECTURE = ("actor_hidden", "critic_hidden", "distribution",
-                "normalize_observations")
+                "normalize_observations", "privileged_critic")
 
 
 def save_checkpoint(path, state):
@@ -58,9 +59,12 @@ def load_checkpoint(path, config=None):
     raise ValueError(f"checkpoint {path!r} lacks {', '.join(missing)}")
   if config is not None:
     mine = config.to_dict()
-    differ = [f"{name}: checkpoint {state['config'].get(name)!r}, "
+    # a field newer than the checkpoint: it was trained with its default
+    defaults = {f.name: f.default for f in dataclasses.fields(config)}
+    theirs = {name: state["config"].get(name, defaults[name]) for name in ARCHITECTURE}
+    differ = [f"{name}: checkpoint {theirs[name]!r}, "
               f"config {mine[name]!r}" for name in ARCHITECTURE
-              if _same(state["config"].get(name)) != _same(mine[name])]
+              if _same(theirs[name]) != _same(mine[name])]
     if differ:
       raise ValueError(f"checkpoint {path!r} was trained with another "
                        f"architecture: {'; '.join(differ)}")

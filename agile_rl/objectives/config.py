@@ -33,6 +33,9 @@ class PPOConfig:
   """Hidden layers of the actor (thesis section 3.2.1)."""
   critic_hidden: typing.Tuple[int, ...] = (256, 256, 128)
   """Hidden layers of the critic, a separate MLP (thesis section 3.2.1)."""
+  privileged_critic: bool = False
+  """Beyond the thesis: the critic also sees the bonus memory and the gate's
+  angle and rate (`networks.PRIVILEGED_KEYS`); the actor the observation only."""
   distribution: str = "tanh_normal"
   """"tanh_normal" keeps actions in [-1, 1] with exact log-probabilities;
   "normal" is rl-games' Gaussian whose samples the controller clips."""

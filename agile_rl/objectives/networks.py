@@ -70,19 +70,29 @@ class GaussianHead(nn.Module):
 
 
 class CriticBody(nn.Module):
-  def __init__(self, norm, hidden, activation):
+  def __init__(self, norm, hidden, activation, extra_features=0):
     super().__init__()
     self.norm = norm
-    self.mlp = MLP(in_features=OBSERVATION_SIZE, out_features=1,
+    self.mlp = MLP(in_features=OBSERVATION_SIZE + extra_features, out_features=1,
                    num_cells=list(hidden), activation_class=activation)
 
-  def forward(self, observation):
-    return self.mlp(self.norm(observation))
+  def forward(self, observation, *privileged):
+    # the privileged inputs are of order 1 already: not normalised
+    features = [self.norm(observation)] + [x.to(observation.dtype) for x in privileged]
+    return self.mlp(torch.cat(features, dim=-1))
+
+
+PRIVILEGED_KEYS = (("gate_bonus", "paid"), ("gate", "angle"),
+                   ("gate", "angular_velocity"))
+"""What a privileged critic sees beside the observation: whether this
+episode's gate bonus is paid (0/1; the return ahead differs by the bonus
+between two nearby states at the ring), the gate's hinge angle [rad] and rate
+[rad/s] (the swing's phase, which the observation holds only implicitly)."""
 
 
 def make_actor_critic(actor_hidden=(256, 256, 128), critic_hidden=(256, 256, 128),
                       activation=nn.ELU, distribution="tanh_normal",
-                      initial_log_std=-0.5):
+                      initial_log_std=-0.5, privileged_critic=False):
   """(actor, critic, observation norm).
 
   The actor maps ``"observation"`` to ``"action"`` in [-1, 1]^4 and its
@@ -90,7 +100,9 @@ def make_actor_critic(actor_hidden=(256, 256, 128), critic_hidden=(256, 256, 128
   one `RunningNorm`. ``distribution``: "tanh_normal" (squashed: actions stay in
   bounds and log-probabilities are those of the actions taken) or "normal"
   (rl-games style: the env clips the action; log-probabilities are of the
-  unclipped sample).
+  unclipped sample). ``privileged_critic``: the critic also reads
+  `PRIVILEGED_KEYS` (an asymmetric actor-critic, beyond the thesis; the actor
+  never sees them, so the policy runs on the observation alone).
   """
   if distribution not in DISTRIBUTIONS:
     raise ValueError(f"distribution={distribution!r}; allowed values: "
@@ -107,6 +119,7 @@ def make_actor_critic(actor_hidden=(256, 256, 128), critic_hidden=(256, 256, 128
       head, in_keys=["loc", "scale"], out_keys=["action"],
       distribution_class=dist_class, distribution_kwargs=dist_kwargs,
       return_log_prob=True)
-  critic = ValueOperator(CriticBody(norm, critic_hidden, activation),
-                         in_keys=["observation"])
+  extra = PRIVILEGED_KEYS if privileged_critic else ()
+  critic = ValueOperator(CriticBody(norm, critic_hidden, activation, len(extra)),
+                         in_keys=["observation", *extra])
   return actor, critic, norm
