@@ -78,6 +78,7 @@ def train(config, resume=None, recipe="ppo"):
 
   # --- envs and networks -----------------------------------------------------
   env = make_env(config.num_envs, config.num_workers, reward=config.reward,
+                 gate_bonus=config.gate_bonus, rate_loop=config.rate_loop,
                  ranges=config.ranges, seed=config.seed)
   # Beyond the thesis: widen the start ranges as the policy succeeds.
   curriculum = None
@@ -315,7 +316,8 @@ def evaluate(policy, config, trajectories=0):
   of a run's evaluations differ by the policy only. Returns (scalars, paths)."""
   result = run_episodes(policy, config.eval_episodes, ranges=config.ranges,
                         seed=config.seed + 1, reward=config.reward,
-                        num_envs=config.eval_episodes, trajectories=trajectories)
+                        num_envs=config.eval_episodes, trajectories=trajectories,
+                        rate_loop=config.rate_loop, gate_bonus=config.gate_bonus)
   summary = summarize(result["episodes"])
   scalars = {f"{name}_rate": summary[name]["rate"]
              for name in ("success", "crashed", "not_passed", "strict_success")}

@@ -145,3 +145,14 @@ def test_unknown_reward():
     make_reward("dense")
   with pytest.raises(ValueError, match="reward='dense'"):
     make_env(4, reward="dense")
+
+
+def test_gate_bonus_size_is_an_option():
+  bonuses = [term.bonus for term in make_reward("sync", gate_bonus=1000.0)
+             if isinstance(term, GateBonus)]
+  assert bonuses == [1000.0]
+  before = state([2.0, 0.05, 3.0]).set(GATE_BONUS_PAID_KEY,
+                                       torch.zeros(1, 1, dtype=torch.bool))
+  assert GateBonus(1000.0).term(before, state([2.0, 0.0, 3.0])).item() == 1000.0
+  with pytest.raises(ValueError, match="gate_bonus=-1.0; allowed values: >= 0"):
+    make_env(4, reward="sync", gate_bonus=-1)

@@ -14,7 +14,7 @@ from torchrl.envs.utils import ExplorationType, RandomPolicy, set_exploration_ty
 from agile_rl.envs import make_env
 from agile_rl.envs.initial_state import TARGET_POSITION, start_ranges
 from agile_rl.envs.termination import MAX_EPISODE_STEPS
-from agile_rl.transforms.rewards import make_reward
+from agile_rl.transforms.rewards import GATE_BONUS, make_reward
 
 EPISODE_FIELDS = {
     # name: (unit, meaning)
@@ -42,7 +42,8 @@ TRAJECTORY_FIELDS = {
 
 
 def run_episodes(policy, episodes, ranges="train", seed=0, reward="sync",
-                 num_envs=1024, trajectories=0, rate_loop="control"):
+                 num_envs=1024, trajectories=0, rate_loop="control",
+                 gate_bonus=GATE_BONUS):
   """Runs `episodes` deterministic episodes of `policy` and records each.
 
   Args:
@@ -57,6 +58,7 @@ def run_episodes(policy, episodes, ranges="train", seed=0, reward="sync",
     trajectories: record the whole path of this many episodes (the first
       episode of the first simulations), for figures and videos.
     rate_loop: the CTBR rate loop, as in `make_env`.
+    gate_bonus: the gate bonus in the recorded return, as in `make_env`.
 
   Returns:
     ``{"episodes": {field: numpy array over episodes}, "trajectories":
@@ -64,6 +66,7 @@ def run_episodes(policy, episodes, ranges="train", seed=0, reward="sync",
     end}}``; fields and units in EPISODE_FIELDS and TRAJECTORY_FIELDS.
   """
   _check_arguments(policy, episodes, ranges, reward, num_envs, trajectories)
+  make_reward(reward, gate_bonus)
   num_envs = min(num_envs, episodes)
   trajectories = min(trajectories, num_envs)
   # Simulation i runs quota[i] episodes; together exactly `episodes`.
@@ -72,7 +75,7 @@ def run_episodes(policy, episodes, ranges="train", seed=0, reward="sync",
 
   torch.manual_seed(seed)
   env = make_env(num_envs, reward=reward, ranges=ranges, seed=seed,
-                 training=False, rate_loop=rate_loop)
+                 training=False, rate_loop=rate_loop, gate_bonus=gate_bonus)
   if isinstance(policy, str):
     policy = RandomPolicy(env.action_spec)
   target = torch.as_tensor(TARGET_POSITION, dtype=torch.float32)

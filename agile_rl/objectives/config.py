@@ -11,6 +11,12 @@ class PPOConfig:
   reward: str = "sync"
   """Reward function: "target", "sparse" or "sync" (thesis section 3.3), or
   "sync_progress" (sync plus an approach term, beyond the thesis)."""
+  gate_bonus: float = 100.0
+  """The one-time gate bonus (thesis: 100, two orders of magnitude above a
+  step's terms)."""
+  rate_loop: str = "control"
+  """The CTBR rate loop: "control" (once per 60 Hz control step) or "physics"
+  (at every physics substep, 240 Hz); see `make_env`."""
   ranges: str = "train"
   """Start ranges of training: "train" or "test"."""
   seed: int = 0
@@ -119,7 +125,8 @@ class PPOConfig:
     from agile_rl.objectives.networks import DISTRIBUTIONS
     choices = {"reward": tuple(REWARDS), "ranges": tuple(RANGES),
                "distribution": DISTRIBUTIONS, "logger": ("wandb", "csv"),
-               "curriculum": ("none", "gate_angle", "start_state")}
+               "curriculum": ("none", "gate_angle", "start_state"),
+               "rate_loop": ("control", "physics")}
     for name, allowed in choices.items():
       if getattr(self, name) not in allowed:
         raise ValueError(f"{name}={getattr(self, name)!r}; allowed values: "
@@ -151,6 +158,8 @@ class PPOConfig:
       raise ValueError(
           f"minibatch_size={self.minibatch_size} does not divide the batch of "
           f"num_envs x horizon = {self.frames_per_batch} samples")
+    if not self.gate_bonus >= 0:
+      raise ValueError(f"gate_bonus={self.gate_bonus!r}; allowed values: >= 0")
     for name in ("lr", "gamma", "lmbda", "clip_epsilon"):
       if not 0 < getattr(self, name) <= 1:
         raise ValueError(f"{name}={getattr(self, name)!r}; allowed values: (0, 1]")

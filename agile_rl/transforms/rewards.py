@@ -192,10 +192,15 @@ REWARDS = {
 }
 
 
-def make_reward(name):
+def make_reward(name, gate_bonus=GATE_BONUS):
   """The reward function `name` as a `Compose` of its terms: the thesis's
-  "target", "sparse" or "sync", or "sync_progress" (sync + `GateProgress`)."""
+  "target", "sparse" or "sync", or "sync_progress" (sync + `GateProgress`);
+  `gate_bonus` is the one-time bonus of `GateBonus` (the thesis's 100)."""
   if name not in REWARDS:
     raise ValueError(f"reward={name!r}; allowed values: "
                      f"{', '.join(map(repr, REWARDS))}")
-  return Compose(*(term() for term in REWARDS[name]))
+  gate_bonus = float(gate_bonus)
+  if not gate_bonus >= 0:
+    raise ValueError(f"gate_bonus={gate_bonus!r}; allowed values: >= 0")
+  return Compose(*(term(gate_bonus) if term is GateBonus else term()
+                   for term in REWARDS[name]))
