@@ -8,9 +8,9 @@ from torchrl.envs.utils import check_env_specs
 
 from agile_rl.envs import StartRanges, make_env
 from agile_rl.envs.initial_state import TARGET_POSITION
-from agile_rl.transforms.rewards import (GATE_BONUS_PAID_KEY, GateBonus,
-                                         GateProgress, SyncReward, TargetReward,
-                                         make_reward)
+from agile_rl.transforms.rewards import (GATE_BONUS_PAID_KEY, PASSAGE_OPENING,
+                                         GateBonus, GatePassage, GateProgress,
+                                         SyncReward, TargetReward, make_reward)
 from agile_rl.transforms.ctbr import C_MAX
 from agile_rl.envs.crazyflie import GRAVITY
 
@@ -128,7 +128,8 @@ def test_gate_bonus_once_per_episode_and_per_env_on_partial_reset(num_workers):
   env.close()
 
 
-@pytest.mark.parametrize("reward", ["target", "sparse", "sync", "sync_progress"])
+@pytest.mark.parametrize("reward", ["target", "sparse", "sync", "sync_progress",
+                                    "sync_passage"])
 @pytest.mark.parametrize("num_workers", [1, 2])
 def test_check_env_specs_make_env(reward, num_workers):
   env = make_env(4, num_workers, reward=reward, seed=0)
@@ -136,7 +137,8 @@ def test_check_env_specs_make_env(reward, num_workers):
   assert set(env.observation_spec["reward_terms"].keys()) == {
       "target": {"target"}, "sparse": {"target", "gate"},
       "sync": {"target", "gate", "sync"},
-      "sync_progress": {"target", "gate", "sync", "progress"}}[reward]
+      "sync_progress": {"target", "gate", "sync", "progress"},
+      "sync_passage": {"target", "gate", "sync", "progress", "passage"}}[reward]
   env.close()
 
 
@@ -156,3 +158,28 @@ def test_gate_bonus_size_is_an_option():
   assert GateBonus(1000.0).term(before, state([2.0, 0.0, 3.0])).item() == 1000.0
   with pytest.raises(ValueError, match="gate_bonus=-1.0; allowed values: >= 0"):
     make_env(4, reward="sync", gate_bonus=-1)
+
+
+def test_gate_passage_pays_a_safe_crossing_once_graded_to_the_centre():
+  passage = GatePassage()
+  unpaid = lambda td: td.set(("gate_passage", "paid"), torch.zeros(1, 1, dtype=torch.bool))
+  # crossing x = 2 m half-way between the steps, 0.05 m off the centre there
+  # (the gate moves 0.02 m in y meanwhile: the crossing point is interpolated)
+  before = unpaid(state([1.95, 0.06, 3.0], gate=(2, 0.0, 3)))
+  after = state([2.05, 0.06, 3.0], gate=(2, 0.02, 3))
+  expected = 100 * (1 - 0.05 / PASSAGE_OPENING)
+  assert passage.term(before, after).item() == pytest.approx(expected)
+  assert after["gate_passage", "paid"].item()
+  back = state([1.95, 0.0, 3.0])
+  again = state([2.05, 0.0, 3.0])
+  assert passage.term(after, back).item() == 0.0  # -x: not a passage
+  back.set(("gate_passage", "paid"), after["gate_passage", "paid"])
+  assert passage.term(back, again).item() == 0.0  # once per episode
+  # outside the opening (the sphere would touch the tube): nothing, not paid
+  wide = unpaid(state([1.95, 0.21, 3.0]))
+  wide_after = state([2.05, 0.21, 3.0])
+  assert passage.term(wide, wide_after).item() == 0.0
+  assert not wide_after["gate_passage", "paid"].item()
+  # no crossing: nothing
+  near = unpaid(state([1.90, 0.0, 3.0]))
+  assert passage.term(near, state([1.99, 0.0, 3.0])).item() == 0.0

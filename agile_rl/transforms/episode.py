@@ -22,14 +22,13 @@ from torchrl.data import Bounded, Categorical, Unbounded
 from torchrl.envs.transforms import Transform
 
 from agile_rl.envs.initial_state import TARGET_POSITION
-from agile_rl.envs.swinging_gate import HINGE_POSITION, RING_INNER_RADIUS
+from agile_rl.envs.swinging_gate import RING_INNER_RADIUS
 from agile_rl.transforms.episode_memory import carry_over
-from agile_rl.transforms.rewards import GATE_RADIUS, within_gate
+from agile_rl.transforms.rewards import (  # noqa: F401 (GATE_PLANE_X: here before)
+    GATE_PLANE_X, GATE_RADIUS, gate_plane_crossing, within_gate)
 
 RUNNING, SUCCESS, CRASHED, NOT_PASSED = 0, 1, 2, 3
 OUTCOMES = {SUCCESS: "success", CRASHED: "crashed", NOT_PASSED: "not_passed"}
-GATE_PLANE_X = float(HINGE_POSITION[0])
-"""The ring swings in the plane x = 2 m (world frame)."""
 STRICT_TARGET_RADIUS = 0.5
 """Largest final distance to the target [m] of a strict success."""
 
@@ -40,12 +39,8 @@ def crosses_gate_inside(drone_before, drone_after, gate_before, gate_after,
                         opening=RING_INNER_RADIUS):
   """Where the drone's straight path between two control steps crosses the
   gate plane in +x inside the ring's opening, (..., 1). Positions [m], world."""
-  x0, x1 = drone_before[..., 0:1], drone_after[..., 0:1]
-  crossing = (x0 < GATE_PLANE_X) & (x1 >= GATE_PLANE_X)
-  fraction = ((GATE_PLANE_X - x0) / (x1 - x0).clamp_min(1e-12)).clamp(0, 1)
-  drone = drone_before + fraction * (drone_after - drone_before)
-  gate = gate_before + fraction * (gate_after - gate_before)
-  miss = torch.linalg.vector_norm((drone - gate)[..., 1:], dim=-1, keepdim=True)
+  crossing, miss = gate_plane_crossing(drone_before, drone_after, gate_before,
+                                       gate_after)
   return crossing & (miss <= opening)
 
 

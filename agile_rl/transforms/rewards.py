@@ -15,7 +15,9 @@ import torch
 from torchrl.data import Categorical, Unbounded
 from torchrl.envs.transforms import Compose, Transform
 
+from agile_rl.envs.crazyflie import COLLISION_RADIUS
 from agile_rl.envs.initial_state import TARGET_POSITION
+from agile_rl.envs.swinging_gate import HINGE_POSITION, RING_INNER_RADIUS
 from agile_rl.transforms.episode_memory import carry_over
 
 TERMS = "reward_terms"
@@ -36,6 +38,24 @@ def gate_distance(drone_position, gate_position):
 def within_gate(drone_position, gate_position, radius=GATE_RADIUS):
   """True where the drone is within `radius` [m] of the ring centre, (..., 1)."""
   return gate_distance(drone_position, gate_position) <= radius
+
+
+GATE_PLANE_X = float(HINGE_POSITION[0])
+"""x [m, world] of the plane the ring swings in."""
+
+
+def gate_plane_crossing(drone_before, drone_after, gate_before, gate_after):
+  """Where the drone's straight path between two control steps crosses the
+  gate plane in +x, and how far from the ring centre: (crossing (..., 1)
+  bool, miss (..., 1) [m], the in-plane distance of the crossing point from
+  the ring centre, both interpolated to the crossing). Positions [m], world."""
+  x0, x1 = drone_before[..., 0:1], drone_after[..., 0:1]
+  crossing = (x0 < GATE_PLANE_X) & (x1 >= GATE_PLANE_X)
+  fraction = ((GATE_PLANE_X - x0) / (x1 - x0).clamp_min(1e-12)).clamp(0, 1)
+  drone = drone_before + fraction * (drone_after - drone_before)
+  gate = gate_before + fraction * (gate_after - gate_before)
+  miss = torch.linalg.vector_norm((drone - gate)[..., 1:], dim=-1, keepdim=True)
+  return crossing, miss
 
 
 def _inverse_square(x):
@@ -102,41 +122,89 @@ class TargetReward(RewardTerm):
     return r_dist + r_dist * (_inverse_square(tilt) + _inverse_square(yaw_rate))
 
 
-class GateBonus(RewardTerm):
-  """r_gate (eq. 3.6-3.7): `bonus` on the first step of an episode with the
-  drone within `radius` [m] of the ring centre, once per episode.
+class OneTimeTerm(RewardTerm):
+  """A term paid on the first step of an episode that earns it, then never
+  again in that episode. Its memory, ``(memory, "paid")``, lives in the
+  tensordict and is cleared on (partial) reset. Subclasses define `earned`."""
 
-  Its memory, ``("gate_bonus", "paid")``, lives in the tensordict and is
-  cleared on (partial) reset.
-  """
+  memory = None
+
+  @property
+  def paid_key(self):
+    return (self.memory, "paid")
+
+  def earned(self, tensordict, next_tensordict):
+    """(earned (..., 1) bool, amount (..., 1)) of this step."""
+    raise NotImplementedError
+
+  def term(self, tensordict, next_tensordict):
+    paid = tensordict.get(self.paid_key)
+    earned, amount = self.earned(tensordict, next_tensordict)
+    next_tensordict.set(self.paid_key, paid | earned)
+    return (earned & ~paid) * amount
+
+  def _reset(self, tensordict, tensordict_reset):
+    tensordict_reset = super()._reset(tensordict, tensordict_reset)
+    fresh = torch.zeros((*tensordict_reset.batch_size, 1), dtype=torch.bool,
+                        device=tensordict_reset.device)
+    return carry_over(tensordict, tensordict_reset, self.paid_key, fresh)
+
+  def transform_observation_spec(self, observation_spec):
+    observation_spec = super().transform_observation_spec(observation_spec)
+    observation_spec[self.paid_key] = Categorical(
+        2, shape=(*observation_spec.shape, 1), dtype=torch.bool,
+        device=observation_spec.device)
+    return observation_spec
+
+
+class GateBonus(OneTimeTerm):
+  """r_gate (eq. 3.6-3.7): `bonus` on the first step of an episode with the
+  drone within `radius` [m] of the ring centre, once per episode; memory
+  ``("gate_bonus", "paid")``."""
 
   name = "gate"
+  memory = GATE_BONUS_PAID_KEY[0]
 
   def __init__(self, bonus=GATE_BONUS, radius=GATE_RADIUS):
     super().__init__()
     self.bonus = float(bonus)
     self.radius = float(radius)
 
-  def term(self, tensordict, next_tensordict):
-    paid = tensordict.get(GATE_BONUS_PAID_KEY)
+  def earned(self, tensordict, next_tensordict):
     within = within_gate(next_tensordict.get(("drone", "position")),
                          next_tensordict.get(("gate", "position")), self.radius)
-    pay = within & ~paid
-    next_tensordict.set(GATE_BONUS_PAID_KEY, paid | within)
-    return pay * self.bonus
+    return within, self.bonus
 
-  def _reset(self, tensordict, tensordict_reset):
-    tensordict_reset = super()._reset(tensordict, tensordict_reset)
-    fresh = torch.zeros((*tensordict_reset.batch_size, 1), dtype=torch.bool,
-                        device=tensordict_reset.device)
-    return carry_over(tensordict, tensordict_reset, GATE_BONUS_PAID_KEY, fresh)
 
-  def transform_observation_spec(self, observation_spec):
-    observation_spec = super().transform_observation_spec(observation_spec)
-    observation_spec[GATE_BONUS_PAID_KEY] = Categorical(
-        2, shape=(*observation_spec.shape, 1), dtype=torch.bool,
-        device=observation_spec.device)
-    return observation_spec
+PASSAGE_OPENING = RING_INNER_RADIUS - COLLISION_RADIUS
+"""In-plane distance [m] from the ring centre at which the drone's collision
+sphere touches the ring's tube: 0.3 - 0.015 - 0.08 = 0.205 m."""
+
+
+class GatePassage(OneTimeTerm):
+  """r_passage = scale (1 - miss / opening), on the first step of an episode
+  whose path crosses the gate plane in +x with the crossing point within
+  `opening` [m] of the ring centre (`gate_plane_crossing`), once per episode;
+  memory ``("gate_passage", "paid")``. Beyond the thesis (reward
+  "sync_passage"): every safe passage is paid, more the nearer the centre, so
+  the step from a passage 0.15 m off the centre to one inside the bonus
+  sphere (0.1 m) is not one of all or nothing.
+  """
+
+  name = "passage"
+  memory = "gate_passage"
+
+  def __init__(self, scale=GATE_BONUS, opening=PASSAGE_OPENING):
+    super().__init__()
+    self.scale = float(scale)
+    self.opening = float(opening)
+
+  def earned(self, tensordict, next_tensordict):
+    crossing, miss = gate_plane_crossing(
+        tensordict.get(("drone", "position")), next_tensordict.get(("drone", "position")),
+        tensordict.get(("gate", "position")), next_tensordict.get(("gate", "position")))
+    inside = crossing & (miss < self.opening)
+    return inside, self.scale * (1 - miss / self.opening).clamp_min(0)
 
 
 class SyncReward(RewardTerm):
@@ -189,12 +257,14 @@ REWARDS = {
     "sync": (TargetReward, GateBonus, SyncReward),
     # beyond the thesis: recipes/ppo_sync_plus.py
     "sync_progress": (TargetReward, GateBonus, SyncReward, GateProgress),
+    "sync_passage": (TargetReward, GateBonus, SyncReward, GateProgress, GatePassage),
 }
 
 
 def make_reward(name, gate_bonus=GATE_BONUS):
   """The reward function `name` as a `Compose` of its terms: the thesis's
-  "target", "sparse" or "sync", or "sync_progress" (sync + `GateProgress`);
+  "target", "sparse" or "sync", or beyond the thesis "sync_progress" (sync +
+  `GateProgress`) and "sync_passage" (sync_progress + `GatePassage`);
   `gate_bonus` is the one-time bonus of `GateBonus` (the thesis's 100)."""
   if name not in REWARDS:
     raise ValueError(f"reward={name!r}; allowed values: "
