@@ -116,6 +116,8 @@ def train(config, resume=None, recipe="ppo"):
   advantage = GAE(gamma=config.gamma, lmbda=config.lmbda, value_network=critic,
                   average_gae=False)
   optimizer = torch.optim.Adam(loss_module.parameters(), lr=config.lr)
+  actor_parameters = list(actor.parameters())
+  critic_parameters = list(critic.parameters())
   lr = config.lr
   iteration = frames = evaluations = 0
   wall_time = 0.0  # seconds of this run, over resumes
@@ -196,6 +198,7 @@ def train(config, resume=None, recipe="ppo"):
         advantage(batch)
       data = batch.reshape(-1)
       kls, losses = [], {"objective": [], "critic": []}
+      grad_norms = {"actor": [], "critic": []}  # before clipping
       for _ in range(config.epochs):
         for index in torch.randperm(data.numel()).split(config.minibatch_size):
           out = loss_module(data[index])
@@ -204,9 +207,18 @@ def train(config, resume=None, recipe="ppo"):
             total = total + out["loss_entropy"]
           optimizer.zero_grad()
           total.backward()
-          torch.nn.utils.clip_grad_norm_(loss_module.parameters(),
-                                         config.max_grad_norm)
+          norms = [torch.nn.utils.get_total_norm(
+              [p.grad for p in group if p.grad is not None]) for group in
+              (actor_parameters, critic_parameters)]
+          if config.clip_grad_separately:
+            for group in (actor_parameters, critic_parameters):
+              torch.nn.utils.clip_grad_norm_(group, config.max_grad_norm)
+          else:
+            torch.nn.utils.clip_grad_norm_(loss_module.parameters(),
+                                           config.max_grad_norm)
           optimizer.step()
+          grad_norms["actor"].append(norms[0].item())
+          grad_norms["critic"].append(norms[1].item())
           kls.append(out["kl_approx"].item())
           losses["objective"].append(out["loss_objective"].item())
           losses["critic"].append(out["loss_critic"].item())
@@ -236,6 +248,8 @@ def train(config, resume=None, recipe="ppo"):
           "train/kl": kl, "train/kl_first_minibatch": kls[0],
           "train/lr": lr, "train/loss_objective": float(np.mean(losses["objective"])),
           "train/loss_critic": float(np.mean(losses["critic"])),
+          "train/grad_norm_actor": float(np.mean(grad_norms["actor"])),
+          "train/grad_norm_critic": float(np.mean(grad_norms["critic"])),
           # entropy of the Gaussian before squashing [nats]: 4 log-stds + const
           "train/entropy": (action_head.log_std.sum()
                             + 2 * np.log(2 * np.pi * np.e)).item(),

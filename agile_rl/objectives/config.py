@@ -71,6 +71,11 @@ class PPOConfig:
   KL exceeds twice this and multiplies by 1.5 below half of it; 0 keeps it fixed."""
   max_grad_norm: float = 1.0
   """Gradient clipping: guards the first iterations, when advantages are large."""
+  clip_grad_separately: bool = False
+  """Clip the actor's and the critic's gradients each to max_grad_norm instead
+  of both together: the critic's gradient, from values in the hundreds, is
+  otherwise most of the joint norm, and its clipping scales the actor's step
+  down most in the minibatches whose value errors (bonus events) are largest."""
   normalize_advantage: bool = True
   """Per-minibatch advantage normalisation, as rl-games."""
   normalize_observations: bool = True
