@@ -101,7 +101,8 @@ def train(config, resume=None, recipe="ppo"):
   actor, critic, observation_norm = make_actor_critic(
       config.actor_hidden, config.critic_hidden,
       distribution=config.distribution, initial_log_std=config.initial_log_std,
-      privileged_critic=config.privileged_critic)
+      privileged_critic=config.privileged_critic,
+      observation_scales=config.observation_scales)
   action_head = next(m for m in actor.modules() if isinstance(m, GaussianHead))
 
   # --- PPO loss and GAE ------------------------------------------------------

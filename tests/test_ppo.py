@@ -208,3 +208,23 @@ def test_privileged_critic_reads_the_bonus_memory_and_the_swing():
     torch.testing.assert_close(plain(changed)["state_value"],
                                plain(state.clone())["state_value"])
   env.close()
+
+
+def test_fixed_observation_scales_stay_and_load_with_the_policy(tmp_path):
+  """With observation_scales="fixed" the norm keeps the physical scales
+  through training, and the saved policy acts with them."""
+  from agile_rl.objectives.networks import (FIXED_OBSERVATION_MEAN,
+                                            FIXED_OBSERVATION_STD, make_actor_critic)
+  result = run_recipe("ppo_sync", tmp_path, "--total-frames", "1024",
+                      "--observation-scales", "fixed")
+  assert result.returncode == 0, result.stderr[-3000:]
+  state = load_checkpoint(os.path.join(tmp_path, "ppo_sync_s0", "checkpoint.pt"))
+  means = [v for k, v in state["actor"].items() if k.endswith("norm.mean")]
+  stds = [v.sqrt() for k, v in state["actor"].items() if k.endswith("norm.var")]
+  torch.testing.assert_close(means[0], torch.tensor(FIXED_OBSERVATION_MEAN))
+  torch.testing.assert_close(stds[0], torch.tensor(FIXED_OBSERVATION_STD))
+  policy = load_policy(os.path.join(tmp_path, "ppo_sync_s0", "checkpoint.pt"))
+  norm = next(m for m in policy.modules() if hasattr(m, "freeze"))
+  torch.testing.assert_close(norm.var.sqrt(), torch.tensor(FIXED_OBSERVATION_STD))
+  with pytest.raises(ValueError, match="observation_scales='ema'"):
+    make_actor_critic(observation_scales="ema")

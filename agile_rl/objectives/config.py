@@ -81,6 +81,10 @@ class PPOConfig:
   normalize_observations: bool = True
   """Running mean/std of the observation (rl-games' normalize_input); positions
   of metres and rates of rad/s would otherwise differ in scale tenfold."""
+  observation_scales: str = "running"
+  """With normalize_observations: "running" statistics (rl-games) or "fixed"
+  physical scales (`networks.FIXED_OBSERVATION_STD`; beyond the thesis, for
+  curricula: a run's first levels would otherwise set the statistics)."""
 
   # --- evaluation, logging, checkpoints -------------------------------------------
   curriculum: str = "none"
@@ -131,7 +135,8 @@ class PPOConfig:
     choices = {"reward": tuple(REWARDS), "ranges": tuple(RANGES),
                "distribution": DISTRIBUTIONS, "logger": ("wandb", "csv"),
                "curriculum": ("none", "gate_angle", "start_state"),
-               "rate_loop": ("control", "physics")}
+               "rate_loop": ("control", "physics"),
+               "observation_scales": ("running", "fixed")}
     for name, allowed in choices.items():
       if getattr(self, name) not in allowed:
         raise ValueError(f"{name}={getattr(self, name)!r}; allowed values: "

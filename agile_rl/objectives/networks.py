@@ -10,26 +10,49 @@ from agile_rl.transforms.observation import OBSERVATION_SIZE
 
 ACTION_SIZE = 4
 DISTRIBUTIONS = ("tanh_normal", "normal")
+OBSERVATION_SCALES = ("running", "fixed")
+
+
+# Physical scales of the observation over the task's flights (OBSERVATION_LAYOUT
+# order), close to what a full-range run's running statistics settle at:
+# positions about the start-to-target corridor [m], quaternion about level,
+# velocities [m/s], body rates [rad/s]. The gate moves in y and z only.
+FIXED_OBSERVATION_MEAN = (1.0, 0.0, 3.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                          0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+FIXED_OBSERVATION_STD = (2.0, 1.0, 1.0, 0.2, 0.2, 0.2, 0.2, 2.0, 1.0, 1.0,
+                         2.0, 1.0, 1.0, 2.0, 2.0, 1.0, 1.0, 2.0, 2.0)
 
 
 class RunningNorm(nn.Module):
   """Normalises inputs by running mean and variance, clipped to +-`clip`.
 
   The statistics are buffers updated in place (`update`), so every module
-  that holds them, a loss included, sees the same values.
+  that holds them, a loss included, sees the same values. `freeze` fixes
+  them (e.g. to FIXED_OBSERVATION_MEAN and _STD): `update` then does nothing.
   """
 
   def __init__(self, size, clip=5.0, eps=1e-6):
     super().__init__()
     self.clip = float(clip)
     self.eps = float(eps)
+    self.frozen = False
     self.register_buffer("mean", torch.zeros(size))
     self.register_buffer("var", torch.ones(size))
     self.register_buffer("count", torch.tensor(0.0))
 
   @torch.no_grad()
+  def freeze(self, mean, std):
+    """Fixes the statistics to `mean` and `std` (each of length size)."""
+    self.mean.copy_(torch.as_tensor(mean, dtype=self.mean.dtype))
+    self.var.copy_(torch.as_tensor(std, dtype=self.var.dtype) ** 2)
+    self.frozen = True
+
+  @torch.no_grad()
   def update(self, x):
-    """Adds a batch (..., size) to the statistics (Chan et al.'s parallel update)."""
+    """Adds a batch (..., size) to the statistics (Chan et al.'s parallel
+    update); nothing once frozen."""
+    if self.frozen:
+      return
     x = x.reshape(-1, x.shape[-1]).to(self.mean.dtype)
     n = x.shape[0]
     if n == 0:
@@ -92,7 +115,8 @@ between two nearby states at the ring), the gate's hinge angle [rad] and rate
 
 def make_actor_critic(actor_hidden=(256, 256, 128), critic_hidden=(256, 256, 128),
                       activation=nn.ELU, distribution="tanh_normal",
-                      initial_log_std=-0.5, privileged_critic=False):
+                      initial_log_std=-0.5, privileged_critic=False,
+                      observation_scales="running"):
   """(actor, critic, observation norm).
 
   The actor maps ``"observation"`` to ``"action"`` in [-1, 1]^4 and its
@@ -103,11 +127,22 @@ def make_actor_critic(actor_hidden=(256, 256, 128), critic_hidden=(256, 256, 128
   unclipped sample). ``privileged_critic``: the critic also reads
   `PRIVILEGED_KEYS` (an asymmetric actor-critic, beyond the thesis; the actor
   never sees them, so the policy runs on the observation alone).
+  ``observation_scales``: "running" (the norm's statistics follow the data,
+  as rl-games' normalize_input) or "fixed" (FIXED_OBSERVATION_MEAN and _STD,
+  frozen: a curriculum's first levels, with a still gate, would otherwise
+  set the statistics of the gate's velocity near 0 and clip it later). Either
+  way the statistics are buffers of the actor's state, so a saved policy
+  loads without knowing which.
   """
   if distribution not in DISTRIBUTIONS:
     raise ValueError(f"distribution={distribution!r}; allowed values: "
                      f"{', '.join(map(repr, DISTRIBUTIONS))}")
+  if observation_scales not in OBSERVATION_SCALES:
+    raise ValueError(f"observation_scales={observation_scales!r}; allowed values: "
+                     f"{', '.join(map(repr, OBSERVATION_SCALES))}")
   norm = RunningNorm(OBSERVATION_SIZE)
+  if observation_scales == "fixed":
+    norm.freeze(FIXED_OBSERVATION_MEAN, FIXED_OBSERVATION_STD)
   head = TensorDictModule(GaussianHead(norm, actor_hidden, activation,
                                        initial_log_std),
                           in_keys=["observation"], out_keys=["loc", "scale"])
