@@ -3,11 +3,13 @@
     python recipes/ppo_sync_plus.py [--help]
 
 The same loop and evaluation as recipes/ppo_sync.py (the faithful recipe),
-with three changes, each measured in docs/learning.md:
+with these changes, each measured in docs/learning.md (runs 2b-3d):
 
-- reward "sync_progress": the sync reward plus `GateProgress`, 10 per metre of
+- reward "sync_passage": the sync reward plus `GateProgress`, 10 per metre of
   approach to the ring centre until the gate bonus is paid (a potential, so
-  flying around the gate earns nothing that flying through it does not);
+  flying around the gate earns nothing that flying through it does not), and
+  `GatePassage`, up to 100 once for crossing the gate plane inside the ring,
+  more the nearer the centre;
 - a curriculum over the start states (`--curriculum start_state`,
   agile_rl/objectives/curriculum.py): training starts with the gate hanging
   still and the drone on the gate's axis; each time 40 % of the training
@@ -17,14 +19,28 @@ with three changes, each measured in docs/learning.md:
   `--curriculum-ghost-gate`), so the flight through the ring is learned before
   a wobbly policy learns that the ring's surroundings end episodes. The
   periodic evaluation always uses the full ranges and a solid gate;
+- fixed observation scales (`--observation-scales fixed`): the running
+  statistics of a curriculum run are those of its still-gate start, and clip
+  the gate's speed later; with fixed ones every level came three times sooner;
+- actor and critic gradients clipped separately (`--clip-grad-separately`):
+  jointly, the critic's gradient (values in the hundreds) scales the actor's
+  step down by 50-3000 times;
+- a privileged critic (`--privileged-critic`) that also sees whether the
+  bonus is paid and the gate's angle and rate; the actor sees the 19-number
+  observation only, so the policy is deployed like the faithful one's;
 - [128, 128] networks: twice the steps per second of the thesis's
   [256, 256, 128] here, and enough for the hover (SPEC section 9).
+
+`GatePassage`, the separate clipping and the privileged critic came in one
+run (3c), fixed scales in the next (3d); the first three are not ablated one
+by one.
 """
 
 from ppo import main
 
 if __name__ == "__main__":
-  main("ppo_sync_plus", reward="sync_progress", curriculum="start_state",
+  main("ppo_sync_plus", reward="sync_passage", curriculum="start_state",
        curriculum_start=0.0, curriculum_step=0.1, curriculum_promote_at=0.4,
-       curriculum_ghost_gate=True,
+       curriculum_ghost_gate=True, observation_scales="fixed",
+       clip_grad_separately=True, privileged_critic=True,
        actor_hidden=(128, 128), critic_hidden=(128, 128))

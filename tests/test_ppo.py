@@ -76,18 +76,23 @@ def test_recipe_smoke_and_resume(recipe, tmp_path, sync_run):
 
 
 def test_sync_plus_recipe_runs_its_curriculum(tmp_path):
-  """ppo_sync_plus's real path: reward sync_progress, the start curriculum at
-  its first level with the ghost gate, all logged and checkpointed."""
+  """ppo_sync_plus's real path: reward sync_passage, the start curriculum at
+  its first level with the ghost gate, fixed scales, separate clipping and
+  the privileged critic, all logged and checkpointed."""
   result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "1024")
   assert result.returncode == 0, result.stderr[-3000:]
   state = load_checkpoint(os.path.join(tmp_path, "ppo_sync_plus_s0", "checkpoint.pt"))
-  assert state["config"]["reward"] == "sync_progress"
+  assert state["config"]["reward"] == "sync_passage"
   assert state["config"]["curriculum"] == "start_state"
+  assert state["config"]["observation_scales"] == "fixed"
+  assert state["config"]["clip_grad_separately"] and state["config"]["privileged_critic"]
   assert state["curriculum"]["level"] == 0.0
   scalars = os.path.join(tmp_path, "ppo_sync_plus_s0", "scalars", "train")
   with open(os.path.join(scalars, "curriculum_gate_collides.csv")) as file:
     assert [line.split(",")[1].strip() for line in file] == ["0.0", "0.0"]
-  assert os.path.isfile(os.path.join(scalars, "reward_progress.csv"))
+  for name in ("reward_progress", "reward_passage", "grad_norm_actor",
+               "grad_norm_critic"):
+    assert os.path.isfile(os.path.join(scalars, f"{name}.csv"))
 
 
 def test_first_minibatch_kl_is_zero(sync_run):
