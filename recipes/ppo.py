@@ -208,15 +208,16 @@ def train(config, resume=None, recipe="ppo"):
             total = total + out["loss_entropy"]
           optimizer.zero_grad()
           total.backward()
+          groups = (actor_parameters, critic_parameters)
           norms = [torch.nn.utils.get_total_norm(
-              [p.grad for p in group if p.grad is not None]) for group in
-              (actor_parameters, critic_parameters)]
+              [p.grad for p in group if p.grad is not None]) for group in groups]
           if config.clip_grad_separately:
-            for group in (actor_parameters, critic_parameters):
-              torch.nn.utils.clip_grad_norm_(group, config.max_grad_norm)
-          else:
-            torch.nn.utils.clip_grad_norm_(loss_module.parameters(),
-                                           config.max_grad_norm)
+            for group, norm in zip(groups, norms):
+              torch.nn.utils.clip_grads_with_norm_(group, config.max_grad_norm, norm)
+          else:  # the joint norm of the two
+            torch.nn.utils.clip_grads_with_norm_(
+                actor_parameters + critic_parameters, config.max_grad_norm,
+                torch.linalg.vector_norm(torch.stack(norms)))
           optimizer.step()
           grad_norms["actor"].append(norms[0].item())
           grad_norms["critic"].append(norms[1].item())
@@ -242,7 +243,8 @@ def train(config, resume=None, recipe="ppo"):
 
       # --- logging -------------------------------------------------------------
       ended = batch["next", "done"].squeeze(-1)
-      outcome = batch["next", "episode", "outcome"].squeeze(-1)[ended]
+      outcomes = batch["next", "episode", "outcome"].squeeze(-1)
+      outcome = outcomes[ended]
       values = {
           "train/env_steps_per_s": batch.numel() / (updated - start),
           "train/update_share": (updated - collected) / (updated - start),
@@ -272,15 +274,14 @@ def train(config, resume=None, recipe="ppo"):
       if curriculum is not None:
         # while the gate is solid in a part of the simulations, that part
         # judges the level (the ghost gate's successes come without risk)
+        partly_solid = 0 < curriculum.gate_solid_fraction < 1
         judged = ended
-        if 0 < curriculum.gate_solid_fraction < 1:
+        if partly_solid:
           judged = ended & torch.as_tensor(env.base_env.gate_solid)[:, None]
-          if judged.any():
-            values["train/success_rate_solid_gate"] = (
-                batch["next", "episode", "outcome"].squeeze(-1)[judged] == SUCCESS
-            ).float().mean().item()
-        judged_outcome = batch["next", "episode", "outcome"].squeeze(-1)[judged]
-        if curriculum.update((judged_outcome == SUCCESS).sum(), judged.sum()):
+        judged_success = outcomes[judged] == SUCCESS
+        if partly_solid and judged.any():
+          values["train/success_rate_solid_gate"] = judged_success.float().mean().item()
+        if curriculum.update(judged_success.sum(), judged.sum()):
           apply_curriculum()
         values["train/curriculum_level"] = curriculum.level
         values["train/curriculum_gate_angle"] = curriculum.gate_angle_bound

@@ -65,8 +65,8 @@ def run_episodes(policy, episodes, ranges="train", seed=0, reward="sync",
     {field: (trajectories, 700, ...) numpy array, NaN after an episode's
     end}}``; fields and units in EPISODE_FIELDS and TRAJECTORY_FIELDS.
   """
-  _check_arguments(policy, episodes, ranges, reward, num_envs, trajectories)
-  make_reward(reward, gate_bonus)
+  _check_arguments(policy, episodes, ranges, reward, num_envs, trajectories,
+                   gate_bonus)
   num_envs = min(num_envs, episodes)
   trajectories = min(trajectories, num_envs)
   # Simulation i runs quota[i] episodes; together exactly `episodes`.
@@ -164,7 +164,8 @@ def _stack_paths(paths, count):
   return result
 
 
-def _check_arguments(policy, episodes, ranges, reward, num_envs, trajectories):
+def _check_arguments(policy, episodes, ranges, reward, num_envs, trajectories,
+                     gate_bonus):
   if isinstance(policy, str) and policy != "random":
     raise ValueError(f"policy={policy!r}; allowed values: a policy module or 'random'")
   for name, value, low in (("episodes", episodes, 1), ("num_envs", num_envs, 1),
@@ -172,4 +173,4 @@ def _check_arguments(policy, episodes, ranges, reward, num_envs, trajectories):
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
       raise ValueError(f"{name}={value!r}; allowed values: integers >= {low}")
   start_ranges(ranges)
-  make_reward(reward)
+  make_reward(reward, gate_bonus)
