@@ -102,7 +102,9 @@ def train(config, resume=None, recipe="ppo"):
       config.actor_hidden, config.critic_hidden,
       distribution=config.distribution, initial_log_std=config.initial_log_std,
       privileged_critic=config.privileged_critic,
-      observation_scales=config.observation_scales)
+      observation_scales=config.observation_scales,
+      normalize_value=config.normalize_value)
+  value_norm = critic.module.value_norm  # None without normalize_value
   action_head = next(m for m in actor.modules() if isinstance(m, GaussianHead))
 
   # --- PPO loss and GAE ------------------------------------------------------
@@ -197,13 +199,20 @@ def train(config, resume=None, recipe="ppo"):
       # --- GAE, then minibatch epochs --------------------------------------
       with torch.no_grad():
         advantage(batch)
+      if value_norm is not None:
+        # rl-games: the statistics take in this batch's targets before the
+        # epochs; the value loss is then that of normalised values
+        value_norm.update(batch["value_target"])
+        value_scale = 1.0 / (value_norm.var.item() + value_norm.eps)
+      else:
+        value_scale = 1.0
       data = batch.reshape(-1)
       kls, losses = [], {"objective": [], "critic": []}
       grad_norms = {"actor": [], "critic": []}  # before clipping
       for _ in range(config.epochs):
         for index in torch.randperm(data.numel()).split(config.minibatch_size):
           out = loss_module(data[index])
-          total = out["loss_objective"] + out["loss_critic"]
+          total = out["loss_objective"] + out["loss_critic"] * value_scale
           if "loss_entropy" in out.keys():
             total = total + out["loss_entropy"]
           optimizer.zero_grad()
@@ -250,13 +259,15 @@ def train(config, resume=None, recipe="ppo"):
           "train/update_share": (updated - collected) / (updated - start),
           "train/kl": kl, "train/kl_first_minibatch": kls[0],
           "train/lr": lr, "train/loss_objective": float(np.mean(losses["objective"])),
-          "train/loss_critic": float(np.mean(losses["critic"])),
+          "train/loss_critic": float(np.mean(losses["critic"])),  # reward units²
           "train/grad_norm_actor": float(np.mean(grad_norms["actor"])),
           "train/grad_norm_critic": float(np.mean(grad_norms["critic"])),
           # entropy of the Gaussian before squashing [nats]: 4 log-stds + const
           "train/entropy": (action_head.log_std.sum()
                             + 2 * np.log(2 * np.pi * np.e)).item(),
           "train/action_std": action_head.log_std.exp().mean().item(),
+          "train/value_target_mean": batch["value_target"].mean().item(),
+          "train/value_target_std": batch["value_target"].std().item(),
           "train/reward": batch["next", "reward"].mean().item(),
           "train/episodes_ended": int(ended.sum()),
           "train/wall_time_s": wall_time,

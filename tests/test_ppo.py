@@ -233,3 +233,31 @@ def test_fixed_observation_scales_stay_and_load_with_the_policy(tmp_path):
   torch.testing.assert_close(norm.var.sqrt(), torch.tensor(FIXED_OBSERVATION_STD))
   with pytest.raises(ValueError, match="observation_scales='ema'"):
     make_actor_critic(observation_scales="ema")
+
+
+def test_value_normalisation_scales_the_critic_by_the_targets(tmp_path):
+  """With normalize_value the critic's value is mean + std · MLP output in
+  the statistics of the run's value targets (rewards units, not ~0 as the
+  MLP's initial output), and a run without it does not resume from it."""
+  from agile_rl.objectives.networks import make_actor_critic
+  torch.manual_seed(0)
+  _, critic, _ = make_actor_critic((32,), (32,), normalize_value=True)
+  observation = torch.randn(64, 19)
+  raw = critic.module.mlp(critic.module.norm(observation))
+  critic.module.value_norm.update(300.0 + 50.0 * torch.randn(4096, 1))
+  from tensordict import TensorDict
+  value = critic(TensorDict(observation=observation, batch_size=[64]))["state_value"]
+  mean, std = critic.module.value_norm.mean, critic.module.value_norm.var.sqrt()
+  assert abs(mean.item() - 300.0) < 5 and abs(std.item() - 50.0) < 5
+  torch.testing.assert_close(value, mean + std * raw, rtol=1e-4, atol=1e-3)
+
+  result = run_recipe("ppo_sync", tmp_path, "--total-frames", "1024",
+                      "--normalize-value", "true")
+  assert result.returncode == 0, result.stderr[-3000:]
+  checkpoint = os.path.join(tmp_path, "ppo_sync_s0", "checkpoint.pt")
+  state = load_checkpoint(checkpoint)
+  targets = state["critic"]["module.value_norm.count"]
+  assert targets == 1024  # every sample's value target went in
+  assert state["critic"]["module.value_norm.var"] > 0
+  with pytest.raises(ValueError, match="normalize_value"):
+    load_checkpoint(checkpoint, PPOConfig(normalize_value=False))

@@ -13,7 +13,7 @@ REQUIRED = ("format", "config", "actor", "critic", "optimizer", "iteration",
             "frames", "lr", "torch_rng")
 # Config fields a checkpoint's networks depend on: resuming with others fails.
 ARCHITECTURE = ("actor_hidden", "critic_hidden", "distribution",
-                "normalize_observations", "privileged_critic")
+                "normalize_observations", "privileged_critic", "normalize_value")
 
 
 def save_checkpoint(path, state):

@@ -79,6 +79,12 @@ class PPOConfig:
   down most in the minibatches whose value errors (bonus events) are largest."""
   normalize_advantage: bool = True
   """Per-minibatch advantage normalisation, as rl-games."""
+  normalize_value: bool = False
+  """rl-games' normalize_value: the critic predicts values in units of the
+  running mean and std of the value targets, and its squared error is
+  divided by their variance. Without it the value loss is in reward units
+  squared (values in the hundreds), its gradient 50-3300 against the actor's
+  ~1, and the last layer needs thousands of Adam steps to reach the returns."""
   normalize_observations: bool = True
   """Running mean/std of the observation (rl-games' normalize_input); positions
   of metres and rates of rad/s would otherwise differ in scale tenfold."""

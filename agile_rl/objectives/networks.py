@@ -70,6 +70,10 @@ class RunningNorm(nn.Module):
     normalised = (x - self.mean) / torch.sqrt(self.var + self.eps)
     return normalised.clamp(-self.clip, self.clip)
 
+  def denormalize(self, x):
+    """The inverse map, unclipped: mean + std · x."""
+    return self.mean + torch.sqrt(self.var + self.eps) * x
+
 
 class GaussianHead(nn.Module):
   """MLP to the mean of the action distribution; a learned, state-independent
@@ -93,16 +97,26 @@ class GaussianHead(nn.Module):
 
 
 class CriticBody(nn.Module):
-  def __init__(self, norm, hidden, activation, extra_features=0):
+  """MLP to the state value. With a `value_norm` (rl-games' normalize_value)
+  the MLP outputs the value in units of the running statistics of the value
+  targets, V = mean + std · mlp(x): the returns (hundreds here) are then
+  of order 1 at the last layer, where Adam's steps of ~lr would otherwise
+  take thousands of steps to reach them."""
+
+  def __init__(self, norm, hidden, activation, extra_features=0, value_norm=None):
     super().__init__()
     self.norm = norm
+    self.value_norm = value_norm
     self.mlp = MLP(in_features=OBSERVATION_SIZE + extra_features, out_features=1,
                    num_cells=list(hidden), activation_class=activation)
 
   def forward(self, observation, *privileged):
     # the privileged inputs are of order 1 already: not normalised
     features = [self.norm(observation)] + [x.to(observation.dtype) for x in privileged]
-    return self.mlp(torch.cat(features, dim=-1))
+    value = self.mlp(torch.cat(features, dim=-1))
+    if self.value_norm is not None:
+      value = self.value_norm.denormalize(value)
+    return value
 
 
 PRIVILEGED_KEYS = (("gate_bonus", "paid"), ("gate", "angle"),
@@ -116,7 +130,7 @@ between two nearby states at the ring), the gate's hinge angle [rad] and rate
 def make_actor_critic(actor_hidden=(256, 256, 128), critic_hidden=(256, 256, 128),
                       activation=nn.ELU, distribution="tanh_normal",
                       initial_log_std=-0.5, privileged_critic=False,
-                      observation_scales="running"):
+                      observation_scales="running", normalize_value=False):
   """(actor, critic, observation norm).
 
   The actor maps ``"observation"`` to ``"action"`` in [-1, 1]^4 and its
@@ -132,7 +146,10 @@ def make_actor_critic(actor_hidden=(256, 256, 128), critic_hidden=(256, 256, 128
   frozen: a curriculum's first levels, with a still gate, would otherwise
   set the statistics of the gate's velocity near 0 and clip it later). Either
   way the statistics are buffers of the actor's state, so a saved policy
-  loads without knowing which.
+  loads without knowing which. ``normalize_value``: the critic outputs its
+  value through a `RunningNorm` of the value targets (``critic.module.value_norm``,
+  updated by the trainer; see `CriticBody`); ``"state_value"`` stays in
+  reward units either way.
   """
   if distribution not in DISTRIBUTIONS:
     raise ValueError(f"distribution={distribution!r}; allowed values: "
@@ -155,6 +172,8 @@ def make_actor_critic(actor_hidden=(256, 256, 128), critic_hidden=(256, 256, 128
       distribution_class=dist_class, distribution_kwargs=dist_kwargs,
       return_log_prob=True)
   extra = PRIVILEGED_KEYS if privileged_critic else ()
-  critic = ValueOperator(CriticBody(norm, critic_hidden, activation, len(extra)),
+  value_norm = RunningNorm(1, clip=float("inf")) if normalize_value else None
+  critic = ValueOperator(CriticBody(norm, critic_hidden, activation, len(extra),
+                                    value_norm),
                          in_keys=["observation", *extra])
   return actor, critic, norm
