@@ -3,7 +3,7 @@
     python recipes/ppo_sync_plus.py [--help]
 
 The same loop and evaluation as recipes/ppo_sync.py (the faithful recipe),
-with these changes, each measured in docs/learning.md (runs 2b-3d):
+with these changes, each measured in docs/learning.md (runs 2b-4b):
 
 - reward "sync_passage": the sync reward plus `GateProgress`, 10 per metre of
   approach to the ring centre until the gate bonus is paid (a potential, so
@@ -28,12 +28,15 @@ with these changes, each measured in docs/learning.md (runs 2b-3d):
 - a privileged critic (`--privileged-critic`) that also sees whether the
   bonus is paid and the gate's angle and rate; the actor sees the 19-number
   observation only, so the policy is deployed like the faithful one's;
+- value normalisation (`--normalize-value`, rl-games' normalize_value): the
+  critic predicts in units of the value targets' running statistics (run 4b:
+  the first run past level 0.3, best evaluation 23 % against 3d's 13 %);
 - [128, 128] networks: twice the steps per second of the thesis's
   [256, 256, 128] here, and enough for the hover (SPEC section 9).
 
 `GatePassage`, the separate clipping and the privileged critic came in one
-run (3c), fixed scales in the next (3d); the first three are not ablated one
-by one.
+run (3c), fixed scales in the next (3d), value normalisation in 4b; the first
+three are not ablated one by one.
 """
 
 from ppo import main
@@ -42,5 +45,5 @@ if __name__ == "__main__":
   main("ppo_sync_plus", reward="sync_passage", curriculum="start_state",
        curriculum_start=0.0, curriculum_step=0.1, curriculum_promote_at=0.4,
        curriculum_ghost_gate=True, observation_scales="fixed",
-       clip_grad_separately=True, privileged_critic=True,
+       clip_grad_separately=True, privileged_critic=True, normalize_value=True,
        actor_hidden=(128, 128), critic_hidden=(128, 128))

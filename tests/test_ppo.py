@@ -77,8 +77,8 @@ def test_recipe_smoke_and_resume(recipe, tmp_path, sync_run):
 
 def test_sync_plus_recipe_runs_its_curriculum(tmp_path):
   """ppo_sync_plus's real path: reward sync_passage, the start curriculum at
-  its first level with the ghost gate, fixed scales, separate clipping and
-  the privileged critic, all logged and checkpointed."""
+  its first level with the ghost gate, fixed scales, separate clipping, the
+  privileged critic and value normalisation, all logged and checkpointed."""
   result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "1024")
   assert result.returncode == 0, result.stderr[-3000:]
   state = load_checkpoint(os.path.join(tmp_path, "ppo_sync_plus_s0", "checkpoint.pt"))
@@ -86,6 +86,8 @@ def test_sync_plus_recipe_runs_its_curriculum(tmp_path):
   assert state["config"]["curriculum"] == "start_state"
   assert state["config"]["observation_scales"] == "fixed"
   assert state["config"]["clip_grad_separately"] and state["config"]["privileged_critic"]
+  assert state["config"]["normalize_value"]
+  assert state["critic"]["module.value_norm.count"] == 1024
   assert state["curriculum"]["level"] == 0.0
   scalars = os.path.join(tmp_path, "ppo_sync_plus_s0", "scalars", "train")
   with open(os.path.join(scalars, "curriculum_gate_collides.csv")) as file:

@@ -48,12 +48,16 @@ def learning_curves(runs, path, curves=(("eval/success_rate", "evaluation succes
   per seed]}.
   Mean over seeds (on the first seed's steps) and their min-max band."""
   figure, axes = plt.subplots(1, len(curves), figsize=(6 * len(curves), 4))
+  # other runs (ablations) take the tab10 colours the recipes do not use
+  spare = iter([f"tab:{c}" for c in ("purple", "brown", "pink", "gray", "olive",
+                                     "cyan")] * 3)
+  colours = {label: COLOURS.get(label) or next(spare) for label in runs}
   for axis, (name, title) in zip(np.atleast_1d(axes), curves):
     for label, folders in runs.items():
       series = [read_scalar(folder, name) for folder in folders]
       steps = series[0][0]
       values = np.stack([np.interp(steps, s, v) for s, v in series])
-      colour = COLOURS.get(label)
+      colour = colours[label]
       axis.plot(steps / 1e6, values.mean(0), color=colour,
                 label=f"{label} ({len(folders)} seed{'s' * (len(folders) > 1)})")
       if len(folders) > 1:
