@@ -7,6 +7,7 @@ import sys
 
 import pytest
 import torch
+from tensordict import TensorDict
 
 from agile_rl import load_policy
 from agile_rl.envs import make_env
@@ -247,7 +248,6 @@ def test_value_normalisation_scales_the_critic_by_the_targets(tmp_path):
   observation = torch.randn(64, 19)
   raw = critic.module.mlp(critic.module.norm(observation))
   critic.module.value_norm.update(300.0 + 50.0 * torch.randn(4096, 1))
-  from tensordict import TensorDict
   value = critic(TensorDict(observation=observation, batch_size=[64]))["state_value"]
   mean, std = critic.module.value_norm.mean, critic.module.value_norm.var.sqrt()
   assert abs(mean.item() - 300.0) < 5 and abs(std.item() - 50.0) < 5
