@@ -10,6 +10,7 @@ from agile_rl.envs import StartRanges, make_env
 from agile_rl.envs.initial_state import TARGET_POSITION
 from agile_rl.transforms.rewards import (GATE_BONUS_PAID_KEY, PASSAGE_OPENING,
                                          GateBonus, GatePassage, GateProgress,
+                                         GateVelocitySync,
                                          SyncReward, TargetReward, make_reward)
 from agile_rl.transforms.ctbr import C_MAX
 from agile_rl.envs.crazyflie import GRAVITY
@@ -83,6 +84,22 @@ def test_gate_progress_pays_the_approach_until_the_bonus():
       == pytest.approx(-10 * farther)
 
 
+def test_velocity_sync_pays_matched_sideways_velocity_until_the_bonus():
+  sync = GateVelocitySync()
+  def moving(drone_velocity, gate_velocity):
+    return state([1.0, 0.0, 3.0]).update({
+        ("drone", "linear_velocity"): torch.tensor([drone_velocity], dtype=torch.float64),
+        ("gate", "linear_velocity"): torch.tensor([gate_velocity], dtype=torch.float64)})
+  unpaid = state([1.0, 0.0, 3.0]).set(GATE_BONUS_PAID_KEY, torch.zeros(1, 1, dtype=torch.bool))
+  # matched in y and z: 2, whatever the speed along x (the approach)
+  assert sync.term(unpaid, moving([3.0, 2.0, -1.0], [0.0, 2.0, -1.0])).item() == 2.0
+  # 1 m/s behind in y, 2 m/s in z: 1/2 + 1/5
+  assert sync.term(unpaid, moving([0.0, 1.0, 0.0], [0.0, 2.0, 2.0])).item() \
+      == pytest.approx(0.5 + 0.2)
+  paid = unpaid.clone().set(GATE_BONUS_PAID_KEY, torch.ones(1, 1, dtype=torch.bool))
+  assert sync.term(paid, moving([0.0, 2.0, -1.0], [0.0, 2.0, -1.0])).item() == 0.0
+
+
 AT_THE_GATE = StartRanges(gate_angle=(0.0, 0.0), drone_x=(2.0, 2.0),
                           drone_y=(0.0, 0.0), drone_z=(0.0, 0.0))
 """Starts the drone level at the resting ring's centre, (2, 0, 3)."""
@@ -129,7 +146,7 @@ def test_gate_bonus_once_per_episode_and_per_env_on_partial_reset(num_workers):
 
 
 @pytest.mark.parametrize("reward", ["target", "sparse", "sync", "sync_progress",
-                                    "sync_passage"])
+                                    "sync_passage", "sync_velocity"])
 @pytest.mark.parametrize("num_workers", [1, 2])
 def test_check_env_specs_make_env(reward, num_workers):
   env = make_env(4, num_workers, reward=reward, seed=0)
@@ -138,7 +155,9 @@ def test_check_env_specs_make_env(reward, num_workers):
       "target": {"target"}, "sparse": {"target", "gate"},
       "sync": {"target", "gate", "sync"},
       "sync_progress": {"target", "gate", "sync", "progress"},
-      "sync_passage": {"target", "gate", "sync", "progress", "passage"}}[reward]
+      "sync_passage": {"target", "gate", "sync", "progress", "passage"},
+      "sync_velocity": {"target", "gate", "sync", "progress", "passage",
+                        "velocity_sync"}}[reward]
   env.close()
 
 

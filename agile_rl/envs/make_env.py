@@ -18,7 +18,7 @@ def make_env(num_envs, num_workers=1, reward="sync", ranges="train", seed=None,
     num_envs, num_workers, ranges, seed, training, **base_kwargs: as
       `make_base_env`.
     reward: the thesis's reward function, "target", "sparse" or "sync"
-      (or "sync_progress", "sync_passage", beyond the thesis; see
+      (or "sync_progress", "sync_passage", "sync_velocity", beyond the thesis; see
       `make_reward`).
     gate_bonus: the one-time gate bonus (the thesis's 100).
     controller: a `CTBRController` (None: the default one, with `rate_loop`).

@@ -10,8 +10,9 @@ class PPOConfig:
   # --- task -------------------------------------------------------------------
   reward: str = "sync"
   """Reward function: "target", "sparse" or "sync" (thesis section 3.3), or
-  "sync_progress" (sync plus an approach term) or "sync_passage" (that plus a
-  graded term for a safe passage), both beyond the thesis."""
+  "sync_progress" (sync plus an approach term), "sync_passage" (that plus a
+  graded term for a safe passage) or "sync_velocity" (that plus the sync
+  terms in velocity until traversal), all beyond the thesis."""
   gate_bonus: float = 100.0
   """The one-time gate bonus (thesis: 100, two orders of magnitude above a
   step's terms)."""

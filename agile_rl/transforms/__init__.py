@@ -5,7 +5,9 @@
 - `GateObservation`: the policy's 19-number "observation".
 - `TargetReward`, `GateBonus`, `SyncReward` and `make_reward(name)`: the
   thesis's reward terms and its three reward functions; `GateProgress`, a
-  dense approach term beyond the thesis ("sync_progress").
+  dense approach term beyond the thesis ("sync_progress"); `GatePassage`, a
+  graded one for a safe passage ("sync_passage"); `GateVelocitySync`, the
+  sync terms in velocity until traversal ("sync_velocity").
 - `EpisodeStats`: steps, return, traversal and each episode's outcome.
 """
 
@@ -13,12 +15,14 @@ from agile_rl.transforms.ctbr import CTBRController
 from agile_rl.transforms.episode import OUTCOMES, EpisodeStats
 from agile_rl.transforms.observation import (OBSERVATION_LAYOUT,
                                              OBSERVATION_SIZE, GateObservation)
-from agile_rl.transforms.rewards import (REWARDS, GateBonus, GateProgress,
+from agile_rl.transforms.rewards import (REWARDS, GateBonus, GatePassage,
+                                         GateProgress, GateVelocitySync,
                                          RewardTerm, SyncReward, TargetReward,
                                          make_reward)
 
 __all__ = [
-    "CTBRController", "EpisodeStats", "GateBonus", "GateObservation", "GateProgress",
+    "CTBRController", "EpisodeStats", "GateBonus", "GateObservation", "GatePassage",
+    "GateProgress", "GateVelocitySync",
     "OBSERVATION_LAYOUT", "OBSERVATION_SIZE", "OUTCOMES", "REWARDS",
     "RewardTerm", "SyncReward", "TargetReward", "make_reward",
 ]

@@ -251,6 +251,28 @@ class GateProgress(RewardTerm):
     return (~paid) * self.scale * (distance(tensordict) - distance(next_tensordict))
 
 
+class GateVelocitySync(RewardTerm):
+  """r_velocity_sync = 1 / (1 + (vy_gate - vy_drone)^2) + 1 / (1 + (vz_gate -
+  vz_drone)^2) until the gate bonus is paid, 0 after; velocities [m/s], world
+  frame, after the step. Beyond the thesis (reward "sync_velocity"): the sync
+  terms (eq. 3.9-3.10) in velocity. With positions alone the drone trails a
+  fast ring: the crashes of run 4b were ring hits with the drone 1.7 m/s
+  (median) slower sideways than the ring, the traversals came at slow phases
+  of the swing. It reads the bonus memory of the step's start, like
+  `GateProgress`, and stops at traversal so that it does not pull the hover
+  after it.
+  """
+
+  name = "velocity_sync"
+
+  def term(self, tensordict, next_tensordict):
+    paid = tensordict.get(GATE_BONUS_PAID_KEY)
+    mismatch = (next_tensordict.get(("gate", "linear_velocity"))
+                - next_tensordict.get(("drone", "linear_velocity")))
+    return (~paid) * (_inverse_square(mismatch[..., 1:2])
+                      + _inverse_square(mismatch[..., 2:3]))
+
+
 REWARDS = {
     "target": (TargetReward,),
     "sparse": (TargetReward, GateBonus),
@@ -258,13 +280,16 @@ REWARDS = {
     # beyond the thesis: recipes/ppo_sync_plus.py
     "sync_progress": (TargetReward, GateBonus, SyncReward, GateProgress),
     "sync_passage": (TargetReward, GateBonus, SyncReward, GateProgress, GatePassage),
+    "sync_velocity": (TargetReward, GateBonus, SyncReward, GateProgress, GatePassage,
+                      GateVelocitySync),
 }
 
 
 def make_reward(name, gate_bonus=GATE_BONUS):
   """The reward function `name` as a `Compose` of its terms: the thesis's
   "target", "sparse" or "sync", or beyond the thesis "sync_progress" (sync +
-  `GateProgress`) and "sync_passage" (sync_progress + `GatePassage`);
+  `GateProgress`), "sync_passage" (sync_progress + `GatePassage`) and
+  "sync_velocity" (sync_passage + `GateVelocitySync`);
   `gate_bonus` is the one-time bonus of `GateBonus` (the thesis's 100)."""
   if name not in REWARDS:
     raise ValueError(f"reward={name!r}; allowed values: "
