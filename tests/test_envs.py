@@ -12,6 +12,7 @@ from agile_rl.envs import (RANGES, BatchedGateEnv, ComposerGateEnv,
 from agile_rl.envs.factory import load_start_state_dicts, start_state_dicts
 from agile_rl.envs.crazyflie import HOVER_ROTOR_THRUST, MAX_ROTOR_THRUST
 from agile_rl.envs.initial_state import DRONE_NOMINAL_POSITION
+from agile_rl.envs.termination import CRASH_CAUSES, crash_cause
 
 from conftest import STATE_KEYS, action_td, fly
 
@@ -195,7 +196,7 @@ def test_truncation_at_700_steps():
     ([0.0, 0.0, 0.5], np.zeros(4), "altitude below 0.2 m"),
     ([-2.0, 0.0, 3.0], [0.0, 0.0, 0.02, 0.02], "flipped"),
 ])
-def test_crash_terminates(start, thrust, why):
+def test_crash_terminates_and_names_its_cause(start, thrust, why):
   env = BatchedGateEnv(1, seed=0, dtype=torch.float64)
   env.reset()
   env.set_start_states([0], np.array([start]), [0.0])
@@ -210,6 +211,10 @@ def test_crash_terminates(start, thrust, why):
     assert 1 - 2 * (x * x + y * y) < 0  # body z below the horizon
     previous = out[-2]["drone", "quaternion"][0].tolist()
     assert 1 - 2 * (previous[1] ** 2 + previous[2] ** 2) >= 0
+  cause = crash_cause(*(out[-1][key].numpy() for key in (
+      ("drone", "position"), ("drone", "quaternion"), ("gate", "position"))))
+  assert CRASH_CAUSES[int(cause[0])] == ("ground" if why.startswith("altitude")
+                                         else "flipped")
 
 
 def test_gate_collisions_can_be_turned_off_and_on():

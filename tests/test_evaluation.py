@@ -43,6 +43,13 @@ def test_counts_add_up_and_random_policy_crashes():
   assert sum(summary[k]["count"] for k in ("success", "crashed", "not_passed")) == 45
   assert summary["crashed"]["rate"] >= 0.95
   assert (episodes["step_count"][episodes["outcome"] == CRASHED] < 700).all()
+  # random rates flip the drone, drop it or fling it away, not into the gate;
+  # only crashes have a cause
+  crashed = episodes["outcome"] == CRASHED
+  assert np.isin(episodes["crash_cause"][crashed], [2, 3, 4]).all()
+  assert (episodes["crash_cause"][~crashed] == 0).all()
+  assert sum(summary["crash_causes"].values()) == summary["crashed"]["count"]
+  assert "crashes: gate contact 0, flipped" in markdown_table(summary)
 
 
 def test_scripted_flight_through_a_still_gate_succeeds():
@@ -54,6 +61,7 @@ def test_scripted_flight_through_a_still_gate_succeeds():
   assert (episodes["step_count"] == 700).all()
   assert (episodes["closest_gate_distance"] < 0.05).all()
   assert (episodes["final_distance"] < 0.05).all()
+  assert (episodes["crash_cause"] == 0).all()
   np.testing.assert_allclose(episodes["start_drone_position"], [[-1.0, 0.0, 3.0]] * 4,
                              atol=1e-6)
   # The traversal step is where the recorded path passes x = 2 m.
@@ -69,6 +77,7 @@ def test_scripted_flight_into_the_bar_crashes():
   episodes = result["episodes"]
   assert (episodes["outcome"] == CRASHED).all()
   assert not episodes["traversed"].any()
+  assert (episodes["crash_cause"] == 1).all()  # gate contact
   crash = int(episodes["step_count"][0])
   path = result["trajectories"]["drone_position"][0]
   assert 1.7 < path[crash - 1, 0] < 2.1  # at the bar's plane, x = 2 m

@@ -48,3 +48,26 @@ def crash_mask(drone_position, drone_quaternion, gate_position, gate_contacts):
           | (np.abs(roll) > MAX_TILT_ANGLE)
           | (np.abs(pitch) > MAX_TILT_ANGLE)
           | (np.asarray(gate_contacts) > 0))
+
+
+CRASH_CAUSES = {0: "none", 1: "gate contact", 2: "flipped", 3: "ground", 4: "lost"}
+"""Codes of `crash_cause`: 0 the episode did not crash; 1 the drone touched
+the gate (bar or ring); 2 |roll| or |pitch| > pi/2; 3 altitude < 0.2 m;
+4 more than 20 m from the ring centre."""
+
+
+def crash_cause(drone_position, drone_quaternion, gate_position):
+  """Why each of a batch of crashed states ended, as CRASH_CAUSES codes.
+
+  From the state at the crash, without the contact count: a crash that is
+  not lost, on the ground or flipped is a gate contact (a diverged
+  simulation, reset as a crash, reads as one too). Where two causes hold
+  at once the first of lost, ground, flipped is named.
+  Arguments as `crash_mask`, (..., 3) and (..., 4); returns int (...).
+  """
+  roll, pitch = roll_pitch(drone_quaternion)
+  distance = np.linalg.norm(gate_position - drone_position, axis=-1)
+  flipped = (np.abs(roll) > MAX_TILT_ANGLE) | (np.abs(pitch) > MAX_TILT_ANGLE)
+  return np.select([distance > MAX_GATE_DISTANCE,
+                    drone_position[..., 2] < MIN_ALTITUDE, flipped],
+                   [4, 3, 2], default=1)

@@ -13,7 +13,8 @@ from torchrl.envs.utils import ExplorationType, RandomPolicy, set_exploration_ty
 
 from agile_rl.envs import make_env
 from agile_rl.envs.initial_state import TARGET_POSITION, start_ranges
-from agile_rl.envs.termination import MAX_EPISODE_STEPS
+from agile_rl.envs.termination import MAX_EPISODE_STEPS, crash_cause
+from agile_rl.transforms.episode import CRASHED
 from agile_rl.transforms.rewards import GATE_BONUS, make_reward
 
 EPISODE_FIELDS = {
@@ -31,6 +32,8 @@ EPISODE_FIELDS = {
     "strict_success": ("bool", "strict traversal, 700 steps, within 0.5 m of the target"),
     "final_distance": ("m", "drone to target at the episode's last step"),
     "closest_gate_distance": ("m", "smallest drone to ring-centre distance"),
+    "crash_cause": ("0 none, 1 gate contact, 2 flipped, 3 ground, 4 lost",
+                    "why a crashed episode ended (termination.CRASH_CAUSES)"),
 }
 
 TRAJECTORY_FIELDS = {
@@ -115,6 +118,11 @@ def run_episodes(policy, episodes, ranges="train", seed=0, reward="sync",
           records["final_distance"].append(
               torch.linalg.vector_norm(target - drone[ids], dim=-1))
           records["closest_gate_distance"].append(closest[ids])
+          cause = crash_cause(drone[ids].numpy(),
+                              transition["drone", "quaternion"][ids].float().numpy(),
+                              gate[ids].numpy())
+          crashed = episode["outcome"].squeeze(-1).numpy() == CRASHED
+          records["crash_cause"].append(torch.from_numpy(np.where(crashed, cause, 0)))
         finished += done
         if done.any():
           # The reset root holds the next episode's start state.

@@ -33,6 +33,10 @@ def markdown_table(summary, title="", thesis_policy=None, ranges=None):
     if thesis:
       line += f" {thesis[index]:.2f} |" if index < 3 else " – |"
     lines.append(line)
+  causes = summary.get("crash_causes")
+  if causes and summary["crashed"]["count"]:
+    lines += ["", "crashes: " + ", ".join(f"{name} {count}"
+                                         for name, count in causes.items())]
   return "\n".join(lines) + "\n"
 
 

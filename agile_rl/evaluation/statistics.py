@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 
+from agile_rl.envs.termination import CRASH_CAUSES
 from agile_rl.transforms.episode import CRASHED, NOT_PASSED, SUCCESS
 
 Z_95 = 1.959963984540054
@@ -53,6 +54,10 @@ def summarize(episodes):
       "median_closest_gate_distance": float(
           np.median(episodes["closest_gate_distance"])),
   }
+  if "crash_cause" in episodes:  # evaluations before it was recorded lack it
+    causes = np.asarray(episodes["crash_cause"])
+    summary["crash_causes"] = {name: int((causes == code).sum())
+                               for code, name in CRASH_CAUSES.items() if code}
   steps = np.asarray(episodes["traversal_step"])[success]
   summary["median_traversal_step"] = float(np.median(steps)) if steps.size else None
   return summary
