@@ -7,7 +7,7 @@ from tensordict import TensorDict
 from torchrl.envs import EnvCreator, ParallelEnv
 from torchrl.envs.utils import check_env_specs
 
-from agile_rl.envs import (RANGES, BatchedGateEnv, ComposerGateEnv,
+from agile_rl.envs import (RANGES, BatchedGateEnv, ComposerGateEnv, StartRanges,
                            make_base_env, make_composer_env)
 from agile_rl.envs.factory import load_start_state_dicts, start_state_dicts
 from agile_rl.envs.crazyflie import HOVER_ROTOR_THRUST, MAX_ROTOR_THRUST
@@ -190,6 +190,30 @@ def test_truncation_at_700_steps():
   assert not any(td["done"].any() for td in out[:-1])
   assert out[-1]["truncated"].all() and not out[-1]["terminated"].any()
   assert out[-1]["done"].all()
+
+
+def test_staggered_start_spreads_the_first_truncations():
+  # a still gate, drones well before it: hovering in place, no one crashes
+  far = StartRanges(gate_angle=(0.0, 0.0), drone_x=(-3.0, -2.0), drone_y=(-0.5, 0.5),
+                    drone_z=(0.0, 0.0))
+  env = BatchedGateEnv(8, ranges=far, seed=0, staggered_start=True)
+  env.reset()
+  clock = env.step_count
+  assert ((0 <= clock) & (clock < 700)).all() and len(set(clock.tolist())) > 4
+  out = fly(env, [HOVER] * 700, stop_when_done=False)
+  truncated = np.stack([td["truncated"].reshape(-1).numpy() for td in out])
+  assert not np.stack([td["terminated"].reshape(-1).numpy() for td in out]).any()
+  # simulation i is truncated first after 700 - clock[i] steps
+  np.testing.assert_array_equal(truncated.argmax(0) + 1, 700 - clock)
+  # a partial reset starts the clock at 0; a full one staggers again
+  env.reset(TensorDict({"_reset": torch.tensor([True] + [False] * 7)[:, None]}, [8]))
+  assert env.step_count[0] == 0
+  env.reset()
+  assert (env.step_count != clock).any()
+  # off by default: every clock starts at 0
+  plain = BatchedGateEnv(8, ranges=far, seed=0)
+  plain.reset()
+  assert (plain.step_count == 0).all()
 
 
 @pytest.mark.parametrize("start, thrust, why", [

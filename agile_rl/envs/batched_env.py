@@ -54,6 +54,14 @@ class BatchedGateEnv(EnvBase):
       physics substep on that substep's gyro reading; the action is then
       (c [m/s^2] in [0, c_max], body-rate setpoints [rad/s] in
       [-omega_max, omega_max]) instead of the four rotor thrusts [N].
+    staggered_start: if True, a full reset (all simulations at once, as a
+      collector's first) sets each simulation's 700-step clock to a random
+      step in [0, 700), so that its first episode is truncated sooner. Episodes
+      then end at spread-out times instead of in waves: without it, drones
+      that started together and do not crash truncate together for the rest
+      of a run, and a 32-step batch holds the same phase of every episode
+      (all approaching the gate, or all hovering), for 22 iterations in turn.
+      Partial resets start the clock at 0. The clock is not observed.
     **task_kwargs: `physics_timestep`, `integrator` of `SwingingGateTask`.
 
   Keys as `ComposerGateEnv`'s. Partial resets follow ``"_reset"``. A
@@ -66,7 +74,7 @@ class BatchedGateEnv(EnvBase):
 
   def __init__(self, num_envs, *, ranges="train", training=True, nthread=None,
                seed=None, dtype=torch.float32, device="cpu", rate_law=None,
-               **task_kwargs):
+               staggered_start=False, **task_kwargs):
     num_envs = check_positive_int("num_envs", num_envs)
     if nthread is not None:
       nthread = check_positive_int("nthread", nthread)
@@ -74,6 +82,7 @@ class BatchedGateEnv(EnvBase):
     super().__init__(device=device, batch_size=torch.Size([num_envs]))
     self._dtype = dtype
     self._rate_law = rate_law
+    self._staggered_start = bool(staggered_start)
     if rate_law is None:
       self._action_low, self._action_high = 0.0, MAX_ROTOR_THRUST
     else:
@@ -159,6 +168,7 @@ class BatchedGateEnv(EnvBase):
     self._random_states = [np.random.RandomState(int(s))
                            for s in self.simulation_seeds]
     self._kept_gate_angle[:] = np.nan
+    self._clock_random = np.random.default_rng(self.simulation_seeds)
 
   def _draw_start_states(self, ids):
     keep = self.task.training
@@ -284,6 +294,9 @@ class BatchedGateEnv(EnvBase):
       ids = np.flatnonzero(reset.reshape(self.num_envs).cpu().numpy())
     if len(ids):
       self.set_start_states(ids, *self._draw_start_states(ids))
+    if reset is None and self._staggered_start:
+      self._step_count[:] = self._clock_random.integers(
+          0, termination.MAX_EPISODE_STEPS, self.num_envs)
     false = torch.zeros((self.num_envs, 1), dtype=torch.bool,
                         device=self.device)
     return self._output(false, false)
