@@ -10,7 +10,7 @@ from agile_rl.envs import StartRanges, make_env
 from agile_rl.envs.initial_state import TARGET_POSITION
 from agile_rl.transforms.rewards import (GATE_BONUS_PAID_KEY, PASSAGE_OPENING,
                                          GateBonus, GatePassage, GateProgress,
-                                         GateVelocitySync,
+                                         GateVelocityMatch,
                                          SyncReward, TargetReward, make_reward)
 from agile_rl.transforms.ctbr import C_MAX
 from agile_rl.envs.crazyflie import GRAVITY
@@ -84,20 +84,27 @@ def test_gate_progress_pays_the_approach_until_the_bonus():
       == pytest.approx(-10 * farther)
 
 
-def test_velocity_sync_pays_matched_sideways_velocity_until_the_bonus():
-  sync = GateVelocitySync()
-  def moving(drone_velocity, gate_velocity):
+def test_velocity_match_pays_the_sideways_mismatch_removed_until_the_bonus():
+  match = GateVelocityMatch(scale=10.0)
+  def moving(drone_velocity, gate_velocity, paid=False):
     return state([1.0, 0.0, 3.0]).update({
         ("drone", "linear_velocity"): torch.tensor([drone_velocity], dtype=torch.float64),
-        ("gate", "linear_velocity"): torch.tensor([gate_velocity], dtype=torch.float64)})
-  unpaid = state([1.0, 0.0, 3.0]).set(GATE_BONUS_PAID_KEY, torch.zeros(1, 1, dtype=torch.bool))
-  # matched in y and z: 2, whatever the speed along x (the approach)
-  assert sync.term(unpaid, moving([3.0, 2.0, -1.0], [0.0, 2.0, -1.0])).item() == 2.0
-  # 1 m/s behind in y, 2 m/s in z: 1/2 + 1/5
-  assert sync.term(unpaid, moving([0.0, 1.0, 0.0], [0.0, 2.0, 2.0])).item() \
-      == pytest.approx(0.5 + 0.2)
-  paid = unpaid.clone().set(GATE_BONUS_PAID_KEY, torch.ones(1, 1, dtype=torch.bool))
-  assert sync.term(paid, moving([0.0, 2.0, -1.0], [0.0, 2.0, -1.0])).item() == 0.0
+        ("gate", "linear_velocity"): torch.tensor([gate_velocity], dtype=torch.float64),
+        GATE_BONUS_PAID_KEY: torch.tensor([[paid]])})
+  # mismatch (y, z) from (2, 0) to (0.5, 0) m/s: +15; the approach speed (x) does not count
+  before = moving([0.0, 0.0, 0.0], [0.0, 2.0, 0.0])
+  assert match.term(before, moving([3.0, 1.5, 0.0], [0.0, 2.0, 0.0])).item() \
+      == pytest.approx(15.0)
+  # falling behind the ring is charged as much
+  assert match.term(before, moving([0.0, -1.0, 0.0], [0.0, 2.0, 0.0])).item() \
+      == pytest.approx(-10.0)
+  # both axes: |(1, 2)| = sqrt(5) m/s matched
+  assert match.term(moving([0.0, 0.0, 0.0], [0.0, 1.0, 2.0]),
+                    moving([0.0, 1.0, 2.0], [0.0, 1.0, 2.0])).item() \
+      == pytest.approx(10 * np.sqrt(5))
+  # nothing once the bonus is paid
+  assert match.term(moving([0.0, 0.0, 0.0], [0.0, 2.0, 0.0], paid=True),
+                    moving([0.0, 2.0, 0.0], [0.0, 2.0, 0.0], paid=True)).item() == 0.0
 
 
 AT_THE_GATE = StartRanges(gate_angle=(0.0, 0.0), drone_x=(2.0, 2.0),
@@ -157,7 +164,7 @@ def test_check_env_specs_make_env(reward, num_workers):
       "sync_progress": {"target", "gate", "sync", "progress"},
       "sync_passage": {"target", "gate", "sync", "progress", "passage"},
       "sync_velocity": {"target", "gate", "sync", "progress", "passage",
-                        "velocity_sync"}}[reward]
+                        "velocity_match"}}[reward]
   env.close()
 
 

@@ -11,8 +11,8 @@ class PPOConfig:
   reward: str = "sync"
   """Reward function: "target", "sparse" or "sync" (thesis section 3.3), or
   "sync_progress" (sync plus an approach term), "sync_passage" (that plus a
-  graded term for a safe passage) or "sync_velocity" (that plus the sync
-  terms in velocity until traversal), all beyond the thesis."""
+  graded term for a safe passage) or "sync_velocity" (that plus a
+  potential for matching the ring's sideways velocity), all beyond the thesis."""
   gate_bonus: float = 100.0
   """The one-time gate bonus (thesis: 100, two orders of magnitude above a
   step's terms)."""

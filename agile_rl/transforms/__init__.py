@@ -6,8 +6,8 @@
 - `TargetReward`, `GateBonus`, `SyncReward` and `make_reward(name)`: the
   thesis's reward terms and its three reward functions; `GateProgress`, a
   dense approach term beyond the thesis ("sync_progress"); `GatePassage`, a
-  graded one for a safe passage ("sync_passage"); `GateVelocitySync`, the
-  sync terms in velocity until traversal ("sync_velocity").
+  graded one for a safe passage ("sync_passage"); `GateVelocityMatch`, a
+  potential for matching the ring's sideways velocity ("sync_velocity").
 - `EpisodeStats`: steps, return, traversal and each episode's outcome.
 """
 
@@ -16,13 +16,13 @@ from agile_rl.transforms.episode import OUTCOMES, EpisodeStats
 from agile_rl.transforms.observation import (OBSERVATION_LAYOUT,
                                              OBSERVATION_SIZE, GateObservation)
 from agile_rl.transforms.rewards import (REWARDS, GateBonus, GatePassage,
-                                         GateProgress, GateVelocitySync,
+                                         GateProgress, GateVelocityMatch,
                                          RewardTerm, SyncReward, TargetReward,
                                          make_reward)
 
 __all__ = [
     "CTBRController", "EpisodeStats", "GateBonus", "GateObservation", "GatePassage",
-    "GateProgress", "GateVelocitySync",
+    "GateProgress", "GateVelocityMatch",
     "OBSERVATION_LAYOUT", "OBSERVATION_SIZE", "OUTCOMES", "REWARDS",
     "RewardTerm", "SyncReward", "TargetReward", "make_reward",
 ]

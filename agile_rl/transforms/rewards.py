@@ -251,26 +251,38 @@ class GateProgress(RewardTerm):
     return (~paid) * self.scale * (distance(tensordict) - distance(next_tensordict))
 
 
-class GateVelocitySync(RewardTerm):
-  """r_velocity_sync = 1 / (1 + (vy_gate - vy_drone)^2) + 1 / (1 + (vz_gate -
-  vz_drone)^2) until the gate bonus is paid, 0 after; velocities [m/s], world
-  frame, after the step. Beyond the thesis (reward "sync_velocity"): the sync
-  terms (eq. 3.9-3.10) in velocity. With positions alone the drone trails a
-  fast ring: the crashes of run 4b were ring hits with the drone 1.7 m/s
-  (median) slower sideways than the ring, the traversals came at slow phases
-  of the swing. It reads the bonus memory of the step's start, like
-  `GateProgress`, and stops at traversal so that it does not pull the hover
-  after it.
+VELOCITY_MATCH_SCALE = 10.0
+"""Reward per m/s of sideways velocity mismatch removed in `GateVelocityMatch`."""
+
+
+class GateVelocityMatch(RewardTerm):
+  """r_match = scale (m_before - m_after) until the gate bonus is paid, 0
+  after; m = |(v_gate - v_drone)_yz| [m/s], the drone's sideways velocity
+  mismatch with the ring centre (world y and z) before and after the step.
+  Beyond the thesis (reward "sync_velocity"): the sync terms (eq. 3.9-3.10)
+  match positions, and with positions alone the drone trails a fast ring:
+  the crashes of run 4b were ring hits with the drone 1.7 m/s (median)
+  slower sideways than the ring, its traversals came at slow phases of the
+  swing. As a potential (like `GateProgress`) an episode's sum is scale
+  (m_start - m_bonus) with the bonus: it pays for arriving at the ring
+  moving with it, and, unlike a per-step match term paid until the bonus
+  (run 5a, docs/learning.md), it is no stream that traversal ends. It reads
+  the bonus memory of the step's start, so it pays the step that earns it.
   """
 
-  name = "velocity_sync"
+  name = "velocity_match"
+
+  def __init__(self, scale=VELOCITY_MATCH_SCALE):
+    super().__init__()
+    self.scale = float(scale)
 
   def term(self, tensordict, next_tensordict):
+    def mismatch(td):
+      return torch.linalg.vector_norm(
+          (td.get(("gate", "linear_velocity"))
+           - td.get(("drone", "linear_velocity")))[..., 1:], dim=-1, keepdim=True)
     paid = tensordict.get(GATE_BONUS_PAID_KEY)
-    mismatch = (next_tensordict.get(("gate", "linear_velocity"))
-                - next_tensordict.get(("drone", "linear_velocity")))
-    return (~paid) * (_inverse_square(mismatch[..., 1:2])
-                      + _inverse_square(mismatch[..., 2:3]))
+    return (~paid) * self.scale * (mismatch(tensordict) - mismatch(next_tensordict))
 
 
 REWARDS = {
@@ -281,7 +293,7 @@ REWARDS = {
     "sync_progress": (TargetReward, GateBonus, SyncReward, GateProgress),
     "sync_passage": (TargetReward, GateBonus, SyncReward, GateProgress, GatePassage),
     "sync_velocity": (TargetReward, GateBonus, SyncReward, GateProgress, GatePassage,
-                      GateVelocitySync),
+                      GateVelocityMatch),
 }
 
 
@@ -289,7 +301,7 @@ def make_reward(name, gate_bonus=GATE_BONUS):
   """The reward function `name` as a `Compose` of its terms: the thesis's
   "target", "sparse" or "sync", or beyond the thesis "sync_progress" (sync +
   `GateProgress`), "sync_passage" (sync_progress + `GatePassage`) and
-  "sync_velocity" (sync_passage + `GateVelocitySync`);
+  "sync_velocity" (sync_passage + `GateVelocityMatch`);
   `gate_bonus` is the one-time bonus of `GateBonus` (the thesis's 100)."""
   if name not in REWARDS:
     raise ValueError(f"reward={name!r}; allowed values: "
