@@ -192,25 +192,33 @@ def test_truncation_at_700_steps():
   assert out[-1]["done"].all()
 
 
-def test_staggered_start_spreads_the_first_truncations():
+def test_staggered_start_spreads_the_truncations():
   # a still gate, drones well before it: hovering in place, no one crashes
   far = StartRanges(gate_angle=(0.0, 0.0), drone_x=(-3.0, -2.0), drone_y=(-0.5, 0.5),
                     drone_z=(0.0, 0.0))
   env = BatchedGateEnv(8, ranges=far, seed=0, staggered_start=True)
-  env.reset()
+  td = env.reset()
+  def hover_and_reset(steps):
+    nonlocal td
+    truncated = []
+    for _ in range(steps):
+      td.set("action", torch.tensor(HOVER, dtype=torch.float32).expand(8, 4).clone())
+      out, td = env.step_and_maybe_reset(td)
+      assert not out["next", "terminated"].any()
+      truncated.append(out["next", "truncated"].reshape(-1).numpy())
+    return np.stack(truncated)
+  # all began together: all truncate together at 700 ...
+  first = hover_and_reset(700)
+  assert not first[:-1].any() and first[-1].all()
+  # ... and start the next episode at random clocks, ending spread out
   clock = env.step_count
   assert ((0 <= clock) & (clock < 700)).all() and len(set(clock.tolist())) > 4
-  out = fly(env, [HOVER] * 700, stop_when_done=False)
-  truncated = np.stack([td["truncated"].reshape(-1).numpy() for td in out])
-  assert not np.stack([td["terminated"].reshape(-1).numpy() for td in out]).any()
-  # simulation i is truncated first after 700 - clock[i] steps
-  np.testing.assert_array_equal(truncated.argmax(0) + 1, 700 - clock)
-  # a partial reset starts the clock at 0; a full one staggers again
-  env.reset(TensorDict({"_reset": torch.tensor([True] + [False] * 7)[:, None]}, [8]))
-  assert env.step_count[0] == 0
-  env.reset()
-  assert (env.step_count != clock).any()
-  # off by default: every clock starts at 0
+  second = hover_and_reset(700)
+  np.testing.assert_array_equal(second.argmax(0) + 1, 700 - clock)
+  # only the first truncation staggers: the third episodes start at 0 and
+  # have run the clock[i] steps left of the window
+  np.testing.assert_array_equal(env.step_count, clock)
+  # off by default: every episode runs its full 700 steps
   plain = BatchedGateEnv(8, ranges=far, seed=0)
   plain.reset()
   assert (plain.step_count == 0).all()

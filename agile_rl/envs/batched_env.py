@@ -54,14 +54,16 @@ class BatchedGateEnv(EnvBase):
       physics substep on that substep's gyro reading; the action is then
       (c [m/s^2] in [0, c_max], body-rate setpoints [rad/s] in
       [-omega_max, omega_max]) instead of the four rotor thrusts [N].
-    staggered_start: if True, a full reset (all simulations at once, as a
-      collector's first) sets each simulation's 700-step clock to a random
-      step in [0, 700), so that its first episode is truncated sooner. Episodes
-      then end at spread-out times instead of in waves: without it, drones
-      that started together and do not crash truncate together for the rest
-      of a run, and a 32-step batch holds the same phase of every episode
-      (all approaching the gate, or all hovering), for 22 iterations in turn.
-      Partial resets start the clock at 0. The clock is not observed.
+    staggered_start: if True, the episode after a simulation's first
+      truncation (700 steps survived) starts its 700-step clock at a random
+      step in [0, 700), so that it is truncated sooner. Episodes then end at
+      spread-out times instead of in waves: without it, drones whose episodes
+      began together (at the first reset, or after a wave of crashes of an
+      early policy) and no longer crash truncate together for the rest of a
+      run, and a 32-step batch holds the same phase of every episode (all
+      approaching the gate, or all hovering), for 22 iterations in turn. A
+      full reset makes every simulation's next first truncation count again.
+      The clock is not observed.
     **task_kwargs: `physics_timestep`, `integrator` of `SwingingGateTask`.
 
   Keys as `ComposerGateEnv`'s. Partial resets follow ``"_reset"``. A
@@ -83,6 +85,7 @@ class BatchedGateEnv(EnvBase):
     self._dtype = dtype
     self._rate_law = rate_law
     self._staggered_start = bool(staggered_start)
+    self._clock_staggered = np.zeros(num_envs, dtype=bool)
     if rate_law is None:
       self._action_low, self._action_high = 0.0, MAX_ROTOR_THRUST
     else:
@@ -292,11 +295,16 @@ class BatchedGateEnv(EnvBase):
       ids = np.arange(self.num_envs)
     else:
       ids = np.flatnonzero(reset.reshape(self.num_envs).cpu().numpy())
+    if reset is None:
+      self._clock_staggered[:] = False
+    stagger = ids[(self._step_count[ids] >= termination.MAX_EPISODE_STEPS)
+                  & ~self._clock_staggered[ids]] if self._staggered_start else ids[:0]
     if len(ids):
       self.set_start_states(ids, *self._draw_start_states(ids))
-    if reset is None and self._staggered_start:
-      self._step_count[:] = self._clock_random.integers(
-          0, termination.MAX_EPISODE_STEPS, self.num_envs)
+    if len(stagger):
+      self._step_count[stagger] = self._clock_random.integers(
+          0, termination.MAX_EPISODE_STEPS, len(stagger))
+      self._clock_staggered[stagger] = True
     false = torch.zeros((self.num_envs, 1), dtype=torch.bool,
                         device=self.device)
     return self._output(false, false)

@@ -36,9 +36,10 @@ class PPOConfig:
   total_frames: int = 65_536_000
   """Env steps of the thesis's budget: 1000 iterations x 4096 envs x 16 steps."""
   staggered_start: bool = False
-  """Start each simulation's first episode at a random step of its 700-step
-  clock (`BatchedGateEnv(staggered_start=True)`), so that episodes end spread
-  out, not in waves of drones that started together."""
+  """After each simulation's first truncation, start its next episode at a
+  random step of its 700-step clock (`BatchedGateEnv(staggered_start=True)`),
+  so that episodes end spread out, not in waves of drones that began
+  together."""
 
   # --- networks -------------------------------------------------------------
   actor_hidden: typing.Tuple[int, ...] = (256, 256, 128)
