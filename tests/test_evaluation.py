@@ -62,6 +62,8 @@ def test_scripted_flight_through_a_still_gate_succeeds():
   assert (episodes["closest_gate_distance"] < 0.05).all()
   assert (episodes["final_distance"] < 0.05).all()
   assert (episodes["crash_cause"] == 0).all()
+  # straight through a still ring: no sideways velocity relative to it
+  assert (episodes["traversal_mismatch"] < 0.05).all()
   np.testing.assert_allclose(episodes["start_drone_position"], [[-1.0, 0.0, 3.0]] * 4,
                              atol=1e-6)
   # The traversal step is where the recorded path passes x = 2 m.
@@ -78,6 +80,10 @@ def test_scripted_flight_into_the_bar_crashes():
   assert (episodes["outcome"] == CRASHED).all()
   assert not episodes["traversed"].any()
   assert (episodes["crash_cause"] == 1).all()  # gate contact
+  assert np.isnan(episodes["traversal_mismatch"]).all()
+  assert np.isfinite(episodes["final_mismatch"]).all()
+  assert summarize(episodes)["median_gate_contact_mismatch"] == pytest.approx(
+      float(np.median(episodes["final_mismatch"])))
   crash = int(episodes["step_count"][0])
   path = result["trajectories"]["drone_position"][0]
   assert 1.7 < path[crash - 1, 0] < 2.1  # at the bar's plane, x = 2 m

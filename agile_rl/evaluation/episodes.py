@@ -34,6 +34,9 @@ EPISODE_FIELDS = {
     "closest_gate_distance": ("m", "smallest drone to ring-centre distance"),
     "crash_cause": ("0 none, 1 gate contact, 2 flipped, 3 ground, 4 lost",
                     "why a crashed episode ended (termination.CRASH_CAUSES)"),
+    "traversal_mismatch": ("m/s", "|(v_gate - v_drone)_yz| at the traversal step "
+                           "(sideways velocity relative to the ring), NaN never"),
+    "final_mismatch": ("m/s", "the same at the episode's last step (a crash's instant)"),
 }
 
 TRAJECTORY_FIELDS = {
@@ -90,6 +93,7 @@ def run_episodes(policy, episodes, ranges="train", seed=0, reward="sync",
     start_position = td["drone", "position"].float().clone()
     start_angle = td["gate", "angle"].float().squeeze(-1).clone()
     closest = torch.full((num_envs,), float("inf"))
+    at_traversal = torch.full((num_envs,), float("nan"))
     step = 0
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
       while (finished < quota).any():
@@ -99,6 +103,11 @@ def run_episodes(policy, episodes, ranges="train", seed=0, reward="sync",
         drone = transition["drone", "position"].float()
         gate = transition["gate", "position"].float()
         closest = torch.minimum(closest, torch.linalg.vector_norm(drone - gate, dim=-1))
+        mismatch = torch.linalg.vector_norm(
+            (transition["gate", "linear_velocity"]
+             - transition["drone", "linear_velocity"]).float()[:, 1:], dim=-1)
+        first = transition["episode", "traversed"].squeeze(-1) & at_traversal.isnan()
+        at_traversal = torch.where(first, mismatch, at_traversal)
         if step < MAX_EPISODE_STEPS and trajectories:
           _record_path(paths, env, transition, trajectories)
         step += 1
@@ -118,6 +127,8 @@ def run_episodes(policy, episodes, ranges="train", seed=0, reward="sync",
           records["final_distance"].append(
               torch.linalg.vector_norm(target - drone[ids], dim=-1))
           records["closest_gate_distance"].append(closest[ids])
+          records["traversal_mismatch"].append(at_traversal[ids])
+          records["final_mismatch"].append(mismatch[ids])
           cause = crash_cause(drone[ids].numpy(),
                               transition["drone", "quaternion"][ids].float().numpy(),
                               gate[ids].numpy())
@@ -130,6 +141,7 @@ def run_episodes(policy, episodes, ranges="train", seed=0, reward="sync",
           start_position[ids] = td_next["drone", "position"][ids].float()
           start_angle[ids] = td_next["gate", "angle"][ids].float().squeeze(-1)
           closest[ids] = float("inf")
+          at_traversal[ids] = float("nan")
         td = td_next
   finally:
     env.close()

@@ -37,6 +37,12 @@ def markdown_table(summary, title="", thesis_policy=None, ranges=None):
   if causes and summary["crashed"]["count"]:
     lines += ["", "crashes: " + ", ".join(f"{name} {count}"
                                          for name, count in causes.items())]
+  mismatch = [(label, summary.get(key)) for label, key in (
+      ("traversals", "median_traversal_mismatch"),
+      ("gate contacts", "median_gate_contact_mismatch"))]
+  if any(value is not None for _, value in mismatch):
+    lines += ["", "sideways velocity relative to the ring, median: " + ", ".join(
+        f"at {label} {value:.2f} m/s" for label, value in mismatch if value is not None)]
   return "\n".join(lines) + "\n"
 
 

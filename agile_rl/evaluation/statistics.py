@@ -58,6 +58,13 @@ def summarize(episodes):
     causes = np.asarray(episodes["crash_cause"])
     summary["crash_causes"] = {name: int((causes == code).sum())
                                for code, name in CRASH_CAUSES.items() if code}
+  if "traversal_mismatch" in episodes:
+    # sideways velocity relative to the ring [m/s]: at traversals, at gate hits
+    traversal = np.asarray(episodes["traversal_mismatch"])
+    traversal = traversal[np.isfinite(traversal)]
+    hits = np.asarray(episodes["final_mismatch"])[np.asarray(episodes["crash_cause"]) == 1]
+    summary["median_traversal_mismatch"] = float(np.median(traversal)) if traversal.size else None
+    summary["median_gate_contact_mismatch"] = float(np.median(hits)) if hits.size else None
   steps = np.asarray(episodes["traversal_step"])[success]
   summary["median_traversal_step"] = float(np.median(steps)) if steps.size else None
   return summary
