@@ -120,6 +120,8 @@ def train(config, resume=None, recipe="ppo"):
   advantage = GAE(gamma=config.gamma, lmbda=config.lmbda, value_network=critic,
                   average_gae=False)
   optimizer = torch.optim.Adam(loss_module.parameters(), lr=config.lr)
+  update_keys = {*loss_module.in_keys, *actor.in_keys, *critic.in_keys,
+                 loss_module.tensor_keys.advantage, loss_module.tensor_keys.value_target}
   actor_parameters = list(actor.parameters())
   critic_parameters = list(critic.parameters())
   lr = config.lr
@@ -207,7 +209,10 @@ def train(config, resume=None, recipe="ppo"):
         value_scale = 1.0 / (value_norm.var.item() + value_norm.eps)
       else:
         value_scale = 1.0
-      data = batch.reshape(-1)
+      # Minibatches of what the loss reads only: indexing the whole batch
+      # (57 leaves: raw keys, reward terms, episode records) took about as
+      # long as the loss and its backward pass.
+      data = batch.select(*update_keys, strict=False).reshape(-1)
       kls, losses = [], {"objective": [], "critic": []}
       grad_norms = {"actor": [], "critic": []}  # before clipping
       for _ in range(config.epochs):
