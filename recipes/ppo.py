@@ -79,6 +79,7 @@ def train(config, resume=None, recipe="ppo"):
   # --- envs and networks -----------------------------------------------------
   env = make_env(config.num_envs, config.num_workers, reward=config.reward,
                  gate_bonus=config.gate_bonus, rate_loop=config.rate_loop,
+                 passage_opening=config.passage_opening,
                  ranges=config.ranges, seed=config.seed,
                  staggered_start=config.staggered_start)
   # Beyond the thesis: widen the start ranges as the policy succeeds.

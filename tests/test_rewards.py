@@ -13,6 +13,7 @@ from agile_rl.transforms.rewards import (GATE_BONUS_PAID_KEY, PASSAGE_OPENING,
                                          GateVelocityMatch,
                                          SyncReward, TargetReward, make_reward)
 from agile_rl.transforms.ctbr import C_MAX
+from agile_rl.objectives.config import PPOConfig
 from agile_rl.envs.crazyflie import GRAVITY
 
 HOVER = [2 * GRAVITY / C_MAX - 1, 0.0, 0.0, 0.0]
@@ -173,6 +174,24 @@ def test_unknown_reward():
     make_reward("dense")
   with pytest.raises(ValueError, match="reward='dense'"):
     make_env(4, reward="dense")
+
+
+def test_passage_opening_is_an_option():
+  passage, = [term for term in make_reward("sync_passage", passage_opening=0.1)
+              if isinstance(term, GatePassage)]
+  assert passage.opening == 0.1
+  # 0.05 m off the centre: half the scale with a 0.1 m opening, nothing beyond it
+  before = state([1.99, 0.05, 3.0]).set(("gate_passage", "paid"),
+                                        torch.zeros(1, 1, dtype=torch.bool))
+  assert passage.term(before, state([2.01, 0.05, 3.0])).item() == pytest.approx(50.0)
+  wide = state([1.99, 0.12, 3.0]).set(("gate_passage", "paid"),
+                                      torch.zeros(1, 1, dtype=torch.bool))
+  assert passage.term(wide, state([2.01, 0.12, 3.0])).item() == 0.0
+  with pytest.raises(ValueError, match=r"passage_opening=0.3; allowed values: \(0, 0.205\] m"):
+    make_reward("sync_passage", passage_opening=0.3)
+  with pytest.raises(ValueError, match="passage_opening=0.0"):
+    PPOConfig(passage_opening=0.0)
+  PPOConfig(passage_opening=0.205)  # as typed
 
 
 def test_gate_bonus_size_is_an_option():

@@ -6,12 +6,13 @@ from agile_rl.envs.factory import make_base_env
 from agile_rl.transforms.ctbr import CTBRController
 from agile_rl.transforms.episode import EpisodeStats
 from agile_rl.transforms.observation import GateObservation
-from agile_rl.transforms.rewards import GATE_BONUS, make_reward
+from agile_rl.transforms.rewards import GATE_BONUS, PASSAGE_OPENING, make_reward
 
 
 def make_env(num_envs, num_workers=1, reward="sync", ranges="train", seed=None,
              training=True, controller=None, rate_loop="control",
-             gate_bonus=GATE_BONUS, **base_kwargs):
+             gate_bonus=GATE_BONUS, passage_opening=PASSAGE_OPENING,
+             **base_kwargs):
   """The swinging-gate task as the policy sees it.
 
   Args:
@@ -21,6 +22,8 @@ def make_env(num_envs, num_workers=1, reward="sync", ranges="train", seed=None,
       (or "sync_progress", "sync_passage", "sync_velocity", beyond the thesis; see
       `make_reward`).
     gate_bonus: the one-time gate bonus (the thesis's 100).
+    passage_opening: miss distance [m] at which `GatePassage` pays nothing
+      (rewards with that term only; see `make_reward`).
     controller: a `CTBRController` (None: the default one, with `rate_loop`).
     rate_loop: "control" (the rate law once per control step, 60 Hz) or
       "physics" (at every physics substep, inside the base env).
@@ -33,7 +36,7 @@ def make_env(num_envs, num_workers=1, reward="sync", ranges="train", seed=None,
     The raw keys, ``("reward_terms", NAME)`` and ``"episode"`` stay available.
   """
   # bad names fail here, before any env is built
-  rewards = make_reward(reward, gate_bonus)
+  rewards = make_reward(reward, gate_bonus, passage_opening)
   controller = controller or CTBRController(rate_loop=rate_loop)
   if controller.rate_loop == "physics":
     base_kwargs["rate_law"] = controller.law

@@ -16,6 +16,10 @@ class PPOConfig:
   gate_bonus: float = 100.0
   """The one-time gate bonus (thesis: 100, two orders of magnitude above a
   step's terms)."""
+  passage_opening: float = 0.205
+  """Miss distance [m] at which the `GatePassage` term of "sync_passage" and
+  "sync_velocity" pays nothing: 0.205 (the drone touches the ring) or less,
+  down to the bonus sphere's 0.1 to ask for its precision."""
   rate_loop: str = "control"
   """The CTBR rate loop: "control" (once per 60 Hz control step) or "physics"
   (at every physics substep, 240 Hz); see `make_env`."""
@@ -183,6 +187,10 @@ class PPOConfig:
           f"num_envs x horizon = {self.frames_per_batch} samples")
     if not self.gate_bonus >= 0:
       raise ValueError(f"gate_bonus={self.gate_bonus!r}; allowed values: >= 0")
+    from agile_rl.transforms.rewards import PASSAGE_OPENING
+    if not 0 < self.passage_opening <= PASSAGE_OPENING + 1e-9:
+      raise ValueError(f"passage_opening={self.passage_opening!r}; allowed "
+                       "values: (0, 0.205] m")
     for name in ("lr", "gamma", "lmbda", "clip_epsilon"):
       if not 0 < getattr(self, name) <= 1:
         raise ValueError(f"{name}={getattr(self, name)!r}; allowed values: (0, 1]")

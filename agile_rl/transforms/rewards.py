@@ -297,17 +297,28 @@ REWARDS = {
 }
 
 
-def make_reward(name, gate_bonus=GATE_BONUS):
+def make_reward(name, gate_bonus=GATE_BONUS, passage_opening=PASSAGE_OPENING):
   """The reward function `name` as a `Compose` of its terms: the thesis's
   "target", "sparse" or "sync", or beyond the thesis "sync_progress" (sync +
   `GateProgress`), "sync_passage" (sync_progress + `GatePassage`) and
-  "sync_velocity" (sync_passage + `GateVelocityMatch`);
-  `gate_bonus` is the one-time bonus of `GateBonus` (the thesis's 100)."""
+  "sync_velocity" (sync_passage + `GateVelocityMatch`); `gate_bonus` is the
+  one-time bonus of `GateBonus` (the thesis's 100), `passage_opening` [m] the
+  miss distance at which `GatePassage` pays nothing (default: where the drone
+  touches the ring; the bonus sphere's 0.1 m asks for more precision)."""
   if name not in REWARDS:
     raise ValueError(f"reward={name!r}; allowed values: "
                      f"{', '.join(map(repr, REWARDS))}")
   gate_bonus = float(gate_bonus)
   if not gate_bonus >= 0:
     raise ValueError(f"gate_bonus={gate_bonus!r}; allowed values: >= 0")
-  return Compose(*(term(gate_bonus) if term is GateBonus else term()
-                   for term in REWARDS[name]))
+  passage_opening = float(passage_opening)
+  if not 0 < passage_opening <= PASSAGE_OPENING + 1e-9:  # 0.205 as typed
+    raise ValueError(f"passage_opening={passage_opening!r}; allowed values: "
+                     f"(0, {PASSAGE_OPENING:.3f}] m")
+  def build(term):
+    if term is GateBonus:
+      return term(gate_bonus)
+    if term is GatePassage:
+      return term(opening=passage_opening)
+    return term()
+  return Compose(*(build(term) for term in REWARDS[name]))
