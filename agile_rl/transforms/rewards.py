@@ -260,14 +260,14 @@ class GateVelocityMatch(RewardTerm):
   after; m = |(v_gate - v_drone)_yz| [m/s], the drone's sideways velocity
   mismatch with the ring centre (world y and z) before and after the step.
   Beyond the thesis (reward "sync_velocity"): the sync terms (eq. 3.9-3.10)
-  match positions, and with positions alone the drone trails a fast ring:
-  the crashes of run 4b were ring hits with the drone 1.7 m/s (median)
-  slower sideways than the ring, its traversals came at slow phases of the
-  swing. As a potential (like `GateProgress`) an episode's sum is scale
-  (m_start - m_bonus) with the bonus: it pays for arriving at the ring
-  moving with it, and, unlike a per-step match term paid until the bonus
-  (run 5a, docs/learning.md), it is no stream that traversal ends. It reads
-  the bonus memory of the step's start, so it pays the step that earns it.
+  match positions; run 4b's gate contacts came at 1.5 m/s (median) sideways
+  relative to the ring. As a potential (like `GateProgress`) an episode's
+  sum is scale (m_start - m_bonus) with the bonus: it pays for arriving at
+  the ring moving with it, and, unlike a per-step match term paid until the
+  bonus (run 5a), it is no stream that traversal ends. It did not help (run
+  5b, docs/learning.md: successful traversals are as fast sideways as the
+  hits). It reads the bonus memory of the step's start, so it pays the step
+  that earns it.
   """
 
   name = "velocity_match"
