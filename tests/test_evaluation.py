@@ -113,7 +113,10 @@ def test_evaluation_files_round_trip(tmp_path):
   assert loaded["trajectories"]["drone_position"].shape == (1, 700, 3)
   table = open(table_path).read()
   assert "| success | 3 | 100.00 |" in table and "97.52" in table
-  assert markdown_table(summary).count("\n") == 6
+  # header, rule, four rows; no crashes line; the relative velocity at traversals
+  lines = markdown_table(summary).splitlines()
+  assert len(lines) == 8 and not any(line.startswith("crashes") for line in lines)
+  assert lines[-1].startswith("sideways velocity relative to the ring, median: at traversals")
 
 
 def test_bad_arguments_are_named():
