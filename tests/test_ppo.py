@@ -5,6 +5,7 @@ import os
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 import torch
 from tensordict import TensorDict
@@ -148,9 +149,10 @@ def test_bad_checkpoints_give_clear_errors(sync_run, tmp_path):
   with pytest.raises(ValueError, match="truncated.pt.*truncated or corrupt"):
     load_checkpoint(truncated)
   corrupt = tmp_path / "corrupt.pt"
-  corrupt.write_bytes(os.urandom(4096))
-  with pytest.raises(ValueError, match="corrupt.pt.*truncated or corrupt"):
-    load_checkpoint(corrupt)
+  for seed in range(64):  # garbage fails the unpickler in many ways
+    corrupt.write_bytes(np.random.default_rng(seed).bytes(4096))
+    with pytest.raises(ValueError, match="corrupt.pt.*truncated or corrupt"):
+      load_checkpoint(corrupt)
   foreign = tmp_path / "foreign.pt"
   torch.save({"weights": torch.zeros(3)}, foreign)
   with pytest.raises(ValueError, match="foreign.pt.*not an agile_rl PPO checkpoint"):

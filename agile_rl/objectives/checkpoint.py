@@ -2,9 +2,7 @@
 
 import dataclasses
 import os
-import pickle
 import tempfile
-import zipfile
 
 import torch
 
@@ -79,8 +77,9 @@ def read_state(path):
     raise FileNotFoundError(f"checkpoint {path!r} does not exist")
   try:
     state = torch.load(path, map_location="cpu", weights_only=True)
-  except (RuntimeError, EOFError, OSError, pickle.UnpicklingError,
-          zipfile.BadZipFile, ValueError) as error:
+  except Exception as error:  # noqa: BLE001
+    # garbage through the unpickler fails in many ways (RuntimeError,
+    # UnpicklingError, BadZipFile, EOFError, even IndexError): all mean corrupt
     raise ValueError(f"checkpoint {path!r} is truncated or corrupt "
                      f"({type(error).__name__}: {error})") from None
   return state
