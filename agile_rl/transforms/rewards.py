@@ -223,7 +223,27 @@ GATE_PROGRESS_SCALE = 10.0
 """Reward per metre of approach to the ring centre in `GateProgress`."""
 
 
-class GateProgress(RewardTerm):
+class PotentialUntilBonus(RewardTerm):
+  """scale (phi(before) - phi(after)) for each step until the gate bonus is
+  paid, 0 after: an episode's sum is scale (phi_start - phi_bonus), so it
+  pays for the state the drone reaches the bonus in, not for a stream that
+  the traversal would end. It reads the bonus memory ``("gate_bonus",
+  "paid")`` of the step's start, so it pays the step that earns the bonus.
+  Subclasses define `phi(tensordict)`, (..., 1)."""
+
+  def __init__(self, scale):
+    super().__init__()
+    self.scale = float(scale)
+
+  def phi(self, tensordict):
+    raise NotImplementedError
+
+  def term(self, tensordict, next_tensordict):
+    paid = tensordict.get(GATE_BONUS_PAID_KEY)
+    return (~paid) * self.scale * (self.phi(tensordict) - self.phi(next_tensordict))
+
+
+class GateProgress(PotentialUntilBonus):
   """r_progress = scale (d_before - d_after) until the gate bonus is paid, 0
   after; d = |p_gate - p_drone| [m], the distance to the ring centre before
   and after the step. Beyond the thesis (reward "sync_progress"): a dense pull
@@ -233,29 +253,24 @@ class GateProgress(RewardTerm):
   nothing that flying through its centre does not, and a miss is charged for
   the distance it then puts between drone and gate. (Paying only before the
   gate plane, so that a miss is not charged, let the policy return to flying
-  around the ring: run 2f of docs/learning.md.) It reads the bonus memory
-  ``("gate_bonus", "paid")`` of the step's start, so it pays the step that
-  earns the bonus.
+  around the ring: run 2f of docs/learning.md.)
   """
 
   name = "progress"
 
   def __init__(self, scale=GATE_PROGRESS_SCALE):
-    super().__init__()
-    self.scale = float(scale)
+    super().__init__(scale)
 
-  def term(self, tensordict, next_tensordict):
-    def distance(td):
-      return gate_distance(td.get(("drone", "position")), td.get(("gate", "position")))
-    paid = tensordict.get(GATE_BONUS_PAID_KEY)
-    return (~paid) * self.scale * (distance(tensordict) - distance(next_tensordict))
+  def phi(self, tensordict):
+    return gate_distance(tensordict.get(("drone", "position")),
+                         tensordict.get(("gate", "position")))
 
 
 VELOCITY_MATCH_SCALE = 10.0
 """Reward per m/s of sideways velocity mismatch removed in `GateVelocityMatch`."""
 
 
-class GateVelocityMatch(RewardTerm):
+class GateVelocityMatch(PotentialUntilBonus):
   """r_match = scale (m_before - m_after) until the gate bonus is paid, 0
   after; m = |(v_gate - v_drone)_yz| [m/s], the drone's sideways velocity
   mismatch with the ring centre (world y and z) before and after the step.
@@ -266,23 +281,18 @@ class GateVelocityMatch(RewardTerm):
   the ring moving with it, and, unlike a per-step match term paid until the
   bonus (run 5a), it is no stream that traversal ends. It did not help (run
   5b, docs/learning.md: successful traversals are as fast sideways as the
-  hits). It reads the bonus memory of the step's start, so it pays the step
-  that earns it.
+  hits).
   """
 
   name = "velocity_match"
 
   def __init__(self, scale=VELOCITY_MATCH_SCALE):
-    super().__init__()
-    self.scale = float(scale)
+    super().__init__(scale)
 
-  def term(self, tensordict, next_tensordict):
-    def mismatch(td):
-      return torch.linalg.vector_norm(
-          (td.get(("gate", "linear_velocity"))
-           - td.get(("drone", "linear_velocity")))[..., 1:], dim=-1, keepdim=True)
-    paid = tensordict.get(GATE_BONUS_PAID_KEY)
-    return (~paid) * self.scale * (mismatch(tensordict) - mismatch(next_tensordict))
+  def phi(self, tensordict):
+    mismatch = (tensordict.get(("gate", "linear_velocity"))
+                - tensordict.get(("drone", "linear_velocity")))
+    return torch.linalg.vector_norm(mismatch[..., 1:], dim=-1, keepdim=True)
 
 
 REWARDS = {
