@@ -26,6 +26,7 @@ from agile_rl.envs.initial_state import RANGES
 from agile_rl.evaluation import (markdown_table, run_episodes, summarize,
                                  write_evaluation)
 from agile_rl.objectives.policy import read_policy
+from agile_rl.transforms.ctbr import D_GAINS
 from agile_rl.transforms.rewards import REWARDS
 
 
@@ -78,18 +79,23 @@ def main(argv=None):
     if name in ("checkpoint", "best"):  # runs/<run>/best.pt -> <run>_best
       name = f"{os.path.basename(os.path.dirname(os.path.abspath(args.checkpoint)))}_{name}"
     thesis_policy = config["reward"]
+    # the controller the policy was trained with (older checkpoints: SPEC's)
+    controller = {"rate_loop": config.get("rate_loop", "control"),
+                  "rate_d_gains": tuple(config.get("rate_d_gains", D_GAINS))}
   else:
     policy, reward, name, thesis_policy = "random", args.reward or "sync", "random", "random"
+    controller = {}
   out = args.out or os.path.join("results", f"{name}_{args.ranges}")
 
   start = time.perf_counter()
   result = run_episodes(policy, args.episodes, ranges=args.ranges, seed=args.seed,
                         reward=reward, num_envs=args.num_envs,
-                        trajectories=args.trajectories)
+                        trajectories=args.trajectories, **controller)
   seconds = time.perf_counter() - start
   summary = summarize(result["episodes"])
   metadata = {"policy": name, "checkpoint": args.checkpoint, "ranges": args.ranges,
               "seed": args.seed, "reward": reward, "episodes": args.episodes,
+              **controller,
               "thesis_policy": thesis_policy, "wall_time_s": round(seconds, 1),
               "command": "python recipes/evaluate.py " + " ".join(
                   sys.argv[1:] if argv is None else argv)}

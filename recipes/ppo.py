@@ -49,7 +49,8 @@ def parse_args(recipe, argv=None, **defaults):
       parser.add_argument(flag, type=_boolean, default=default, metavar="BOOL",
                           help=f"{docs.get(field.name, '')} (default {default})")
     elif isinstance(default, tuple):
-      parser.add_argument(flag, type=int, nargs="+", default=list(default),
+      parser.add_argument(flag, type=type(default[0]), nargs="+",
+                          default=list(default),
                           help=f"{docs.get(field.name, '')} (default {default})")
     else:
       parser.add_argument(flag, type=type(default), default=default,
@@ -79,6 +80,7 @@ def train(config, resume=None, recipe="ppo"):
   # --- envs and networks -----------------------------------------------------
   env = make_env(config.num_envs, config.num_workers, reward=config.reward,
                  gate_bonus=config.gate_bonus, rate_loop=config.rate_loop,
+                 rate_d_gains=config.rate_d_gains,
                  passage_opening=config.passage_opening,
                  ranges=config.ranges, seed=config.seed,
                  staggered_start=config.staggered_start)
@@ -351,7 +353,8 @@ def evaluate(policy, config, trajectories=0):
   result = run_episodes(policy, config.eval_episodes, ranges=config.ranges,
                         seed=config.seed + 1, reward=config.reward,
                         num_envs=config.eval_episodes, trajectories=trajectories,
-                        rate_loop=config.rate_loop, gate_bonus=config.gate_bonus)
+                        rate_loop=config.rate_loop, gate_bonus=config.gate_bonus,
+                        rate_d_gains=config.rate_d_gains)
   summary = summarize(result["episodes"])
   scalars = {f"{name}_rate": summary[name]["rate"]
              for name in ("success", "crashed", "not_passed", "strict_success")}

@@ -7,8 +7,9 @@ from tensordict import TensorDict
 from torchrl.envs import TransformedEnv
 from torchrl.envs.utils import check_env_specs
 
-from agile_rl.envs import BatchedGateEnv
+from agile_rl.envs import BatchedGateEnv, make_env
 from agile_rl.envs import crazyflie as cf
+from agile_rl.objectives.config import PPOConfig
 from agile_rl.transforms.ctbr import C_MAX, PREVIOUS_RATES_KEY, CTBRController
 
 J = cf.INERTIA
@@ -112,13 +113,16 @@ def test_hover_command_holds_position(rate_loop):
 
 
 @pytest.mark.parametrize("rate_loop", ["control", "physics"])
-@pytest.mark.parametrize("axis, time_constant", [(0, 0.08), (1, 0.08), (2, 0.2)])
-def test_rate_step_is_tracked_with_its_gain(axis, time_constant, rate_loop):
+@pytest.mark.parametrize("axis, time_constant, d_gain",
+                         [(0, 0.08, 1.0), (1, 0.08, 1.0), (2, 0.2, 1.0),
+                          (0, 0.04, 0.0), (2, 0.1, 0.0)])
+def test_rate_step_is_tracked_with_its_gain(axis, time_constant, d_gain, rate_loop):
   """A 1 rad/s step: 90 % within 2.3 time constants (1 + D) / P, plus a
   control step of sampling delay; roll and pitch within 0.2 s."""
   action = [HOVER_A0, 0.0, 0.0, 0.0]
   action[1 + axis] = 1.0 / CTBRController().omega_max[axis].item()
-  rates, _ = closed_loop(action, 60, CTBRController(rate_loop=rate_loop))
+  rates, _ = closed_loop(action, 60, CTBRController(rate_loop=rate_loop,
+                                                    d_gains=(d_gain,) * 3))
   reached = np.flatnonzero(rates[:, axis] >= 0.9)[0] + 1
   seconds = reached / 60
   assert seconds <= 2.3 * time_constant + 1 / 60
@@ -175,7 +179,6 @@ def test_physics_rate_loop_tracks_closer_to_continuous_time():
 
 
 def test_check_env_specs_physics_rate_loop():
-  from agile_rl.envs import make_env
   for workers in (1, 2):
     env = make_env(4, workers, rate_loop="physics", seed=0)
     check_env_specs(env)
@@ -183,6 +186,10 @@ def test_check_env_specs_physics_rate_loop():
 
 
 def test_bad_controller_arguments():
+  with pytest.raises(ValueError, match=r"d_gains=\(1.0, -1.0, 1.0\); allowed values: three gains >= 0"):
+    make_env(4, rate_d_gains=(1.0, -1.0, 1.0))
+  with pytest.raises(ValueError, match="rate_d_gains=\\(0.0, 0.0\\); allowed values"):
+    PPOConfig(rate_d_gains=(0.0, 0.0))
   with pytest.raises(ValueError, match="rate_loop='fast'.*'control', 'physics'"):
     CTBRController(rate_loop="fast")
   with pytest.raises(ValueError, match="needs derivative='implicit'"):

@@ -3,7 +3,7 @@
 from torchrl.envs import Compose, TransformedEnv
 
 from agile_rl.envs.factory import make_base_env
-from agile_rl.transforms.ctbr import CTBRController
+from agile_rl.transforms.ctbr import D_GAINS, CTBRController
 from agile_rl.transforms.episode import EpisodeStats
 from agile_rl.transforms.observation import GateObservation
 from agile_rl.transforms.rewards import GATE_BONUS, PASSAGE_OPENING, make_reward
@@ -11,6 +11,7 @@ from agile_rl.transforms.rewards import GATE_BONUS, PASSAGE_OPENING, make_reward
 
 def make_env(num_envs, num_workers=1, reward="sync", ranges="train", seed=None,
              training=True, controller=None, rate_loop="control",
+             rate_d_gains=D_GAINS,
              gate_bonus=GATE_BONUS, passage_opening=PASSAGE_OPENING,
              **base_kwargs):
   """The swinging-gate task as the policy sees it.
@@ -27,6 +28,9 @@ def make_env(num_envs, num_workers=1, reward="sync", ranges="train", seed=None,
     controller: a `CTBRController` (None: the default one, with `rate_loop`).
     rate_loop: "control" (the rate law once per control step, 60 Hz) or
       "physics" (at every physics substep, inside the base env).
+    rate_d_gains: D [-] of eq. 3.1 (roll, pitch, yaw) of the default
+      controller: SPEC's (1, 1, 1) gives the rate loop time constants of
+      (1 + D) / P, 0.08 s for roll and pitch; (0, 0, 0) halves them.
 
   Returns:
     ``TransformedEnv(make_base_env(...), Compose(CTBRController,
@@ -37,7 +41,8 @@ def make_env(num_envs, num_workers=1, reward="sync", ranges="train", seed=None,
   """
   # bad names fail here, before any env is built
   rewards = make_reward(reward, gate_bonus, passage_opening)
-  controller = controller or CTBRController(rate_loop=rate_loop)
+  controller = controller or CTBRController(rate_loop=rate_loop,
+                                            d_gains=rate_d_gains)
   if controller.rate_loop == "physics":
     base_kwargs["rate_law"] = controller.law
   base = make_base_env(num_envs, num_workers, ranges=ranges, seed=seed,

@@ -23,6 +23,10 @@ class PPOConfig:
   rate_loop: str = "control"
   """The CTBR rate loop: "control" (once per 60 Hz control step) or "physics"
   (at every physics substep, 240 Hz); see `make_env`."""
+  rate_d_gains: typing.Tuple[float, ...] = (1.0, 1.0, 1.0)
+  """D [-] of the rate law, eq. 3.1 (roll, pitch, yaw): SPEC's 1 gives time
+  constants (1 + D) / P of 0.08 s for roll and pitch; 0 halves them, as fast
+  as the thesis's printed law (its derivative acts on setpoint changes only)."""
   ranges: str = "train"
   """Start ranges of training: "train" or "test"."""
   seed: int = 0
@@ -191,6 +195,9 @@ class PPOConfig:
     if not 0 < self.passage_opening <= PASSAGE_OPENING + 1e-9:
       raise ValueError(f"passage_opening={self.passage_opening!r}; allowed "
                        "values: (0, 0.205] m")
+    if len(self.rate_d_gains) != 3 or min(self.rate_d_gains) < 0:
+      raise ValueError(f"rate_d_gains={tuple(self.rate_d_gains)!r}; allowed "
+                       "values: three gains >= 0 (roll, pitch, yaw)")
     for name in ("lr", "gamma", "lmbda", "clip_epsilon"):
       if not 0 < getattr(self, name) <= 1:
         raise ValueError(f"{name}={getattr(self, name)!r}; allowed values: (0, 1]")

@@ -82,6 +82,9 @@ class RateLaw:
     self.omega_max = torch.as_tensor(omega_max, dtype=torch.float64)
     self.p_gains = torch.as_tensor(p_gains, dtype=torch.float64)
     self.d_gains = torch.as_tensor(d_gains, dtype=torch.float64)
+    if self.d_gains.shape != (3,) or not bool((self.d_gains >= 0).all()):
+      raise ValueError(f"d_gains={tuple(d_gains)!r}; allowed values: three "
+                       "gains >= 0 (roll, pitch, yaw)")
     self.inertia = torch.as_tensor(cf.INERTIA)
     self.rotor_map = torch.linalg.inv(torch.as_tensor(cf.ALLOCATION))
 
