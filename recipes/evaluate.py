@@ -8,9 +8,10 @@ Prints success / crashed / not passed (and the strict success of SPEC section
 8) with counts, percentages and Wilson 95 % intervals, beside the thesis's
 numbers for the same reward, with the crashes' causes (gate contact, flipped,
 ground, lost) and the drone's sideways velocity relative to the ring at
-traversals and at gate contacts, and writes evaluation.json.gz (the summary and
+traversals and at gate contacts and the side of the moving ring that hit
+the drone (its trailing side: the drone was late), and writes evaluation.json.gz (the summary and
 every episode: start state, outcome, crash cause, traversal step, final
-distance, return, those velocities; the paths of --trajectories episodes),
+distance, return, those velocities, the lead along the ring's motion; the paths of --trajectories episodes),
 summary.json and table.md into --out (default results/<policy>_<ranges>).
 """
 

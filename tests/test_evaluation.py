@@ -64,6 +64,7 @@ def test_scripted_flight_through_a_still_gate_succeeds():
   assert (episodes["crash_cause"] == 0).all()
   # straight through a still ring: no sideways velocity relative to it
   assert (episodes["traversal_mismatch"] < 0.05).all()
+  assert (episodes["traversal_lead"] == 0).all()  # a still ring has no sides
   np.testing.assert_allclose(episodes["start_drone_position"], [[-1.0, 0.0, 3.0]] * 4,
                              atol=1e-6)
   # The traversal step is where the recorded path passes x = 2 m.
@@ -88,6 +89,32 @@ def test_scripted_flight_into_the_bar_crashes():
   path = result["trajectories"]["drone_position"][0]
   assert 1.7 < path[crash - 1, 0] < 2.1  # at the bar's plane, x = 2 m
   assert np.isnan(path[crash:]).all() and np.isfinite(path[:crash]).all()
+
+
+# The gate released from theta0 = 0.3 rad: ring centre at (2, 0.443, 3.067) m.
+SWING_START = (0.3, 1.5 * np.sin(0.3), 4.5 - 1.5 * np.cos(0.3) - 3.0)
+
+
+@pytest.mark.parametrize("hover_at, side", [
+    ((2.0, 0.0, 3.0), "ahead"),  # in the ring's path: its leading side comes
+    ((2.0, SWING_START[1], 3.0 + SWING_START[2]), "behind"),  # inside it: it swings away
+])
+def test_gate_contacts_are_told_by_the_side_of_the_ring(hover_at, side):
+  """A drone that holds a point in the gate plane is swept by the ring; the
+  evaluator names the side of the moving ring that hit it."""
+  angle, _, _ = SWING_START
+  ranges = StartRanges(gate_angle=(angle, angle), drone_x=(2.0, 2.0),
+                       drone_y=(hover_at[1],) * 2, drone_z=(hover_at[2] - 3.0,) * 2)
+  episodes = run_episodes(FlyToPoint(hover_at), 2, ranges=ranges, num_envs=2)["episodes"]
+  assert (episodes["crash_cause"] == 1).all()
+  assert (episodes["step_count"] < 60).all()  # within a second of the release
+  lead = episodes["final_lead"]
+  assert (lead > 0.1).all() if side == "ahead" else (lead < -0.1).all()
+  summary = summarize(episodes)
+  assert summary[f"gate_contacts_{side}_of_ring" if side == "ahead"
+                 else "gate_contacts_behind_ring"] == 2
+  assert f"trailing side (drone behind the moving ring) {2 if side == 'behind' else 0}" \
+      in markdown_table(summary)
 
 
 def test_wilson_interval():

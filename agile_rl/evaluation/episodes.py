@@ -38,6 +38,10 @@ EPISODE_FIELDS = {
     "traversal_mismatch": ("m/s", "|(v_gate - v_drone)_yz| at the traversal step "
                            "(sideways velocity relative to the ring), NaN never"),
     "final_mismatch": ("m/s", "the same at the episode's last step (a crash's instant)"),
+    "traversal_lead": ("m", "(p_drone - p_ring)_yz along the ring's sideways motion at "
+                       "the traversal step: > 0 ahead of the moving ring, < 0 behind "
+                       "it (its trailing side), 0 still ring, NaN never"),
+    "final_lead": ("m", "the same at the episode's last step (a crash's instant)"),
 }
 
 TRAJECTORY_FIELDS = {
@@ -97,6 +101,7 @@ def run_episodes(policy, episodes, ranges="train", seed=0, reward="sync",
     start_angle = td["gate", "angle"].float().squeeze(-1).clone()
     closest = torch.full((num_envs,), float("inf"))
     at_traversal = torch.full((num_envs,), float("nan"))
+    lead_at_traversal = torch.full((num_envs,), float("nan"))
     step = 0
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
       while (finished < quota).any():
@@ -109,8 +114,10 @@ def run_episodes(policy, episodes, ranges="train", seed=0, reward="sync",
         mismatch = torch.linalg.vector_norm(
             (transition["gate", "linear_velocity"]
              - transition["drone", "linear_velocity"]).float()[:, 1:], dim=-1)
+        lead = swing_lead(drone, gate, transition["gate", "linear_velocity"].float())
         first = transition["episode", "traversed"].squeeze(-1) & at_traversal.isnan()
         at_traversal = torch.where(first, mismatch, at_traversal)
+        lead_at_traversal = torch.where(first, lead, lead_at_traversal)
         if step < MAX_EPISODE_STEPS and trajectories:
           _record_path(paths, env, transition, trajectories)
         step += 1
@@ -132,6 +139,8 @@ def run_episodes(policy, episodes, ranges="train", seed=0, reward="sync",
           records["closest_gate_distance"].append(closest[ids])
           records["traversal_mismatch"].append(at_traversal[ids])
           records["final_mismatch"].append(mismatch[ids])
+          records["traversal_lead"].append(lead_at_traversal[ids])
+          records["final_lead"].append(lead[ids])
           cause = crash_cause(drone[ids].numpy(),
                               transition["drone", "quaternion"][ids].float().numpy(),
                               gate[ids].numpy())
@@ -145,6 +154,7 @@ def run_episodes(policy, episodes, ranges="train", seed=0, reward="sync",
           start_angle[ids] = td_next["gate", "angle"][ids].float().squeeze(-1)
           closest[ids] = float("inf")
           at_traversal[ids] = float("nan")
+          lead_at_traversal[ids] = float("nan")
         td = td_next
   finally:
     env.close()
@@ -153,6 +163,18 @@ def run_episodes(policy, episodes, ranges="train", seed=0, reward="sync",
                          for name, values in records.items()}}
   result["trajectories"] = _stack_paths(paths, trajectories)
   return result
+
+
+def swing_lead(drone_position, gate_position, gate_velocity, still=1e-3):
+  """How far [m] the drone is ahead of the ring centre along the ring's
+  sideways (y-z) motion: (p_drone - p_ring)_yz . v_ring / |v_ring|, world
+  frame; < 0 on the ring's trailing side, 0 where the ring moves slower than
+  `still` m/s. Positions (..., 3) m, velocity (..., 3) m/s; returns (...)."""
+  offset = (drone_position - gate_position)[..., 1:]
+  velocity = gate_velocity[..., 1:]
+  speed = torch.linalg.vector_norm(velocity, dim=-1)
+  along = (offset * velocity).sum(-1) / speed.clamp_min(still)
+  return torch.where(speed > still, along, torch.zeros_like(along))
 
 
 def _record_path(paths, env, transition, count):

@@ -43,6 +43,11 @@ def markdown_table(summary, title="", thesis_policy=None, ranges=None):
   if any(value is not None for _, value in mismatch):
     lines += ["", "sideways velocity relative to the ring, median: " + ", ".join(
         f"at {label} {value:.2f} m/s" for label, value in mismatch if value is not None)]
+  if summary.get("gate_contacts_behind_ring") is not None and causes \
+      and causes.get("gate contact"):
+    lines += ["", f"gate contacts on the ring's trailing side (drone behind the "
+              f"moving ring) {summary['gate_contacts_behind_ring']}, leading side "
+              f"{summary['gate_contacts_ahead_of_ring']}"]
   return "\n".join(lines) + "\n"
 
 

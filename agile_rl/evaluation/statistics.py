@@ -65,6 +65,16 @@ def summarize(episodes):
     hits = np.asarray(episodes["final_mismatch"])[np.asarray(episodes["crash_cause"]) == 1]
     summary["median_traversal_mismatch"] = float(np.median(traversal)) if traversal.size else None
     summary["median_gate_contact_mismatch"] = float(np.median(hits)) if hits.size else None
+  if "final_lead" in episodes:
+    # which side of the moving ring hits the drone: behind it, the drone
+    # was late for the opening (episodes.swing_lead)
+    hit = np.asarray(episodes["crash_cause"]) == 1
+    lead = np.asarray(episodes["final_lead"])[hit]
+    summary["gate_contacts_behind_ring"] = int((lead < 0).sum())
+    summary["gate_contacts_ahead_of_ring"] = int((lead > 0).sum())
+    traversal = np.asarray(episodes["traversal_lead"])
+    traversal = traversal[np.isfinite(traversal)]
+    summary["median_traversal_lead"] = float(np.median(traversal)) if traversal.size else None
   steps = np.asarray(episodes["traversal_step"])[success]
   summary["median_traversal_step"] = float(np.median(steps)) if steps.size else None
   return summary
