@@ -1,0 +1,40 @@
+"""The benchmark suite runs from its command line and prints its JSON (tiny sizes:
+the figures themselves are measured by running it, never asserted in tests)."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+TINY = {
+    "env": ["--num-envs", "16", "--nthread", "1", "--workers", "2", "--rounds", "1",
+            "--seconds", "0.2"],
+    "collect": ["--num-envs", "16", "--horizon", "4", "--nthread", "1",
+                "--torch-threads", "1", "--rounds", "2", "--batches", "1"],
+}
+FIGURES = {
+    "env": ["a_parallel_composer_steps_per_s", "b_batched_steps_per_s",
+            "c_raw_batch_steps_per_s", "d_make_env_sync_steps_per_s"],
+    "collect": ["random_steps_per_s", "thesis_steps_per_s", "small_steps_per_s"],
+}
+
+
+@pytest.mark.parametrize("name", sorted(TINY))
+def test_benchmark_prints_its_json(name):
+  env = dict(os.environ, MUJOCO_GL="disable")
+  out = subprocess.run([sys.executable, "-m", "agile_rl.bench", name, *TINY[name]],
+                       env=env, capture_output=True, text=True, timeout=600)
+  assert out.returncode == 0, out.stderr[-2000:]
+  result = json.loads(out.stdout)
+  assert result["benchmark"] == name
+  for key in FIGURES[name]:
+    assert result[key] > 0, key
+
+
+def test_unknown_benchmark_is_refused():
+  out = subprocess.run([sys.executable, "-m", "agile_rl.bench", "fast"],
+                       capture_output=True, text=True, timeout=120)
+  assert out.returncode == 2
+  assert "invalid choice: 'fast'" in out.stderr and "'collect'" in out.stderr
