@@ -8,6 +8,7 @@ from torchrl.envs.utils import check_env_specs
 
 from agile_rl.envs import StartRanges, make_env
 from agile_rl.envs.initial_state import TARGET_POSITION
+from agile_rl.evaluation import FlyToPoint
 from agile_rl.transforms.rewards import (GATE_BONUS_PAID_KEY, PASSAGE_OPENING,
                                          GateBonus, GatePassage, GateProgress,
                                          GateVelocityMatch,
@@ -154,7 +155,7 @@ def test_gate_bonus_once_per_episode_and_per_env_on_partial_reset(num_workers):
 
 
 @pytest.mark.parametrize("reward", ["target", "sparse", "sync", "sync_progress",
-                                    "sync_passage", "sync_velocity"])
+                                    "sync_passage", "sync_velocity", "sync_through"])
 @pytest.mark.parametrize("num_workers", [1, 2])
 def test_check_env_specs_make_env(reward, num_workers):
   env = make_env(4, num_workers, reward=reward, seed=0)
@@ -165,7 +166,41 @@ def test_check_env_specs_make_env(reward, num_workers):
       "sync_progress": {"target", "gate", "sync", "progress"},
       "sync_passage": {"target", "gate", "sync", "progress", "passage"},
       "sync_velocity": {"target", "gate", "sync", "progress", "passage",
-                        "velocity_match"}}[reward]
+                        "velocity_match"},
+      "sync_through": {"gate", "sync", "progress", "passage",
+                       "target_after_passage"}}[reward]
+  env.close()
+
+
+@pytest.mark.parametrize("start_y, through", [(0.0, True), (1.5, False)])
+def test_target_term_is_paid_only_after_passing_through_the_ring(start_y, through):
+  """Flown straight at the target past a still ring: through its centre
+  (start on its axis) or beside it (start 1.5 m to the side, crossing the
+  plane 0.6 m off the centre). "sync_through" pays r_target from the
+  passage (or the bonus sphere) on, and never without one."""
+  ranges = StartRanges(gate_angle=(0.0, 0.0), drone_x=(-1.0, -1.0),
+                       drone_y=(start_y, start_y), drone_z=(0.0, 0.0))
+  env = make_env(2, reward="sync_through", ranges=ranges, seed=0, training=False)
+  policy = FlyToPoint(TARGET_POSITION)
+  target = TargetReward()
+  td = env.reset()
+  paid, passed, full = [], [], []
+  for _ in range(300):
+    td, td_next = env.step_and_maybe_reset(policy(td))
+    step = td["next"]
+    paid.append(step["reward_terms", "target_after_passage"][0].item())
+    passed.append(step["gate_passage", "paid"][0].item()
+                  or step[GATE_BONUS_PAID_KEY][0].item())
+    assert not step["done"].any()
+    full.append(target.term(td, step)[0].item())
+    td = td_next
+  paid, passed, full = map(np.array, (paid, passed, full))
+  assert passed.any() == through
+  np.testing.assert_allclose(paid[~passed], 0.0)
+  np.testing.assert_allclose(paid[passed], full[passed], rtol=1e-5)
+  assert full.min() > 0  # the faithful term would have paid every step
+  if through:
+    assert paid[-1] > 2.5  # hovering at the target, level
   env.close()
 
 

@@ -11,15 +11,17 @@ class PPOConfig:
   reward: str = "sync"
   """Reward function: "target", "sparse" or "sync" (thesis section 3.3), or
   "sync_progress" (sync plus an approach term), "sync_passage" (that plus a
-  graded term for a safe passage) or "sync_velocity" (that plus a
-  potential for matching the ring's sideways velocity), all beyond the thesis."""
+  graded term for a safe passage), "sync_velocity" (that plus a
+  potential for matching the ring's sideways velocity) or "sync_through"
+  ("sync_passage" with r_target paid only after passing through the ring),
+  all beyond the thesis."""
   gate_bonus: float = 100.0
   """The one-time gate bonus (thesis: 100, two orders of magnitude above a
   step's terms)."""
   passage_opening: float = 0.205
-  """Miss distance [m] at which the `GatePassage` term of "sync_passage" and
-  "sync_velocity" pays nothing: 0.205 (the drone touches the ring) or less,
-  down to the bonus sphere's 0.1 to ask for its precision."""
+  """Miss distance [m] at which the `GatePassage` term of "sync_passage",
+  "sync_velocity" and "sync_through" pays nothing: 0.205 (the drone touches
+  the ring) or less, down to the bonus sphere's 0.1 to ask for its precision."""
   rate_loop: str = "control"
   """The CTBR rate loop: "control" (once per 60 Hz control step) or "physics"
   (at every physics substep, 240 Hz); see `make_env`."""

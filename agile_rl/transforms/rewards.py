@@ -295,6 +295,27 @@ class GateVelocityMatch(PotentialUntilBonus):
     return torch.linalg.vector_norm(mismatch[..., 1:], dim=-1, keepdim=True)
 
 
+class TargetAfterPassage(TargetReward):
+  """r_target (eq. 3.2-3.5) paid only from the step the drone has passed
+  through the ring (`GateBonus` or `GatePassage` paid this episode), 0
+  before. Beyond the thesis (reward "sync_through"): with r_target paid
+  throughout, hovering at the target after flying around the gate earns
+  ~4.2 a step (r_target ~3 and the sync terms), a stream worth ~420 at
+  gamma 0.99, which a crash ends: attempts at the ring pay only while they
+  crash less than ~1 time in 3-4 (docs/learning.md, runs 1 and 6a). Gated,
+  the way around earns the sync terms only (<= 2 a step), and the target's
+  stream is what passing through buys. Place it after both one-time terms:
+  it reads their memories of the step's end.
+  """
+
+  name = "target_after_passage"
+
+  def term(self, tensordict, next_tensordict):
+    passed = (next_tensordict.get(GATE_BONUS_PAID_KEY)
+              | next_tensordict.get((GatePassage.memory, "paid")))
+    return passed * super().term(tensordict, next_tensordict)
+
+
 REWARDS = {
     "target": (TargetReward,),
     "sparse": (TargetReward, GateBonus),
@@ -304,6 +325,8 @@ REWARDS = {
     "sync_passage": (TargetReward, GateBonus, SyncReward, GateProgress, GatePassage),
     "sync_velocity": (TargetReward, GateBonus, SyncReward, GateProgress, GatePassage,
                       GateVelocityMatch),
+    "sync_through": (GateBonus, SyncReward, GateProgress, GatePassage,
+                     TargetAfterPassage),
 }
 
 
@@ -311,7 +334,9 @@ def make_reward(name, gate_bonus=GATE_BONUS, passage_opening=PASSAGE_OPENING):
   """The reward function `name` as a `Compose` of its terms: the thesis's
   "target", "sparse" or "sync", or beyond the thesis "sync_progress" (sync +
   `GateProgress`), "sync_passage" (sync_progress + `GatePassage`) and
-  "sync_velocity" (sync_passage + `GateVelocityMatch`); `gate_bonus` is the
+  "sync_velocity" (sync_passage + `GateVelocityMatch`) and "sync_through"
+  (sync_passage with r_target only after passing through the ring,
+  `TargetAfterPassage`); `gate_bonus` is the
   one-time bonus of `GateBonus` (the thesis's 100), `passage_opening` [m] the
   miss distance at which `GatePassage` pays nothing (default: where the drone
   touches the ring; the bonus sphere's 0.1 m asks for more precision)."""
