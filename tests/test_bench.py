@@ -13,11 +13,15 @@ TINY = {
             "--seconds", "0.2"],
     "collect": ["--num-envs", "16", "--horizon", "4", "--nthread", "1",
                 "--torch-threads", "1", "--rounds", "2", "--batches", "1"],
+    "update": ["--num-envs", "16", "--horizon", "8", "--minibatch-size", "64",
+               "--iterations", "2", "--rounds", "1"],
 }
 FIGURES = {
     "env": ["a_parallel_composer_steps_per_s", "b_batched_steps_per_s",
             "c_raw_batch_steps_per_s", "d_make_env_sync_steps_per_s"],
     "collect": ["random_steps_per_s", "thesis_steps_per_s", "small_steps_per_s"],
+    "update": ["ppo_sync_update_samples_per_s", "ppo_sync_plus_update_samples_per_s",
+               "ppo_sync_update_share", "ppo_sync_plus_update_share"],
 }
 
 

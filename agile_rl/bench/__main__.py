@@ -4,9 +4,9 @@ import argparse
 import json
 import sys
 
-from agile_rl.bench import collect_bench, env_bench
+from agile_rl.bench import collect_bench, env_bench, update_bench
 
-BENCHMARKS = {"env": env_bench, "collect": collect_bench}
+BENCHMARKS = {"env": env_bench, "collect": collect_bench, "update": update_bench}
 
 
 def main(argv=None):
