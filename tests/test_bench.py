@@ -15,6 +15,8 @@ TINY = {
                 "--torch-threads", "1", "--rounds", "2", "--batches", "1"],
     "update": ["--num-envs", "16", "--horizon", "8", "--minibatch-size", "64",
                "--iterations", "2", "--rounds", "1"],
+    "train": ["--num-envs", "16", "--minibatch-size", "64", "--frames", "1024",
+              "--eval-every", "1", "--eval-episodes", "8"],
 }
 FIGURES = {
     "env": ["a_parallel_composer_steps_per_s", "b_batched_steps_per_s",
@@ -22,6 +24,7 @@ FIGURES = {
     "collect": ["random_steps_per_s", "thesis_steps_per_s", "small_steps_per_s"],
     "update": ["ppo_sync_update_samples_per_s", "ppo_sync_plus_update_samples_per_s",
                "ppo_sync_update_share", "ppo_sync_plus_update_share"],
+    "train": ["frames_budget"],
 }
 
 
@@ -35,6 +38,12 @@ def test_benchmark_prints_its_json(name):
   assert result["benchmark"] == name
   for key in FIGURES[name]:
     assert result[key] > 0, key
+  if name == "train":  # a random start reaches no threshold in 1024 steps
+    for configuration in ("thesis", "default"):
+      run = result[configuration]
+      assert run["frames"] >= 1024 and run["evaluations"] >= 1
+      assert run["frames_to_90"] is None and run["seconds_to_90"] is None
+      assert 0 <= run["best_success"] <= 1
 
 
 def test_unknown_benchmark_is_refused():

@@ -4,9 +4,10 @@ import argparse
 import json
 import sys
 
-from agile_rl.bench import collect_bench, env_bench, update_bench
+from agile_rl.bench import collect_bench, env_bench, train_bench, update_bench
 
-BENCHMARKS = {"env": env_bench, "collect": collect_bench, "update": update_bench}
+BENCHMARKS = {"env": env_bench, "collect": collect_bench, "update": update_bench,
+              "train": train_bench}
 
 
 def main(argv=None):
