@@ -162,7 +162,7 @@ def test_bad_arguments_are_named():
 def test_evaluate_recipe_and_plots_from_a_tiny_run(tmp_path):
   tiny = ["--num-envs", "32", "--horizon", "16", "--minibatch-size", "256",
           "--eval-every", "2", "--eval-episodes", "8", "--total-frames", "2048",
-          "--run-dir", tmp_path / "runs"]
+          "--run-dir", tmp_path / "runs", "--rate-d-gains", 0, 0.5, 0]
   assert recipe("ppo_sync", *tiny).returncode == 0
   run = tmp_path / "runs" / "ppo_sync_s0"
   out = tmp_path / "results" / "sync_train"
@@ -170,8 +170,12 @@ def test_evaluate_recipe_and_plots_from_a_tiny_run(tmp_path):
                   "--num-envs", 20, "--trajectories", 4, "--out", out)
   assert result.returncode == 0, result.stderr[-3000:]
   assert "| crashed |" in result.stdout
-  summary = json.load(open(out / "summary.json"))["summary"]
+  saved = json.load(open(out / "summary.json"))
+  summary = saved["summary"]
   assert sum(summary[k]["count"] for k in ("success", "crashed", "not_passed")) == 40
+  # evaluated with the controller it was trained with
+  assert saved["metadata"]["rate_d_gains"] == [0.0, 0.5, 0.0]
+  assert saved["metadata"]["rate_loop"] == "control"
 
   figures = tmp_path / "figures"
   result = recipe("plots", "--runs", run, "--evaluations", out / "evaluation.json.gz",
