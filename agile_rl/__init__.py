@@ -9,6 +9,6 @@ if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
 
 # After MUJOCO_GL; envs first: the transforms and objectives build on it.
 from agile_rl import envs  # noqa: E402
-from agile_rl.objectives.policy import load_policy  # noqa: E402
+from agile_rl.objectives.policy import controller_options, load_policy  # noqa: E402
 
-__all__ = ["load_policy"]
+__all__ = ["controller_options", "load_policy"]

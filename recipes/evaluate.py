@@ -26,8 +26,7 @@ from agile_rl import load_policy
 from agile_rl.envs.initial_state import RANGES
 from agile_rl.evaluation import (markdown_table, run_episodes, summarize,
                                  write_evaluation)
-from agile_rl.objectives.policy import read_policy
-from agile_rl.transforms.ctbr import D_GAINS
+from agile_rl.objectives.policy import controller_options, read_policy
 from agile_rl.transforms.rewards import REWARDS
 
 
@@ -80,9 +79,7 @@ def main(argv=None):
     if name in ("checkpoint", "best"):  # runs/<run>/best.pt -> <run>_best
       name = f"{os.path.basename(os.path.dirname(os.path.abspath(args.checkpoint)))}_{name}"
     thesis_policy = config["reward"]
-    # the controller the policy was trained with (older checkpoints: SPEC's)
-    controller = {"rate_loop": config.get("rate_loop", "control"),
-                  "rate_d_gains": tuple(config.get("rate_d_gains", D_GAINS))}
+    controller = controller_options(args.checkpoint)  # as trained
   else:
     policy, reward, name, thesis_policy = "random", args.reward or "sync", "random", "random"
     controller = {}

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from agile_rl import controller_options
 from agile_rl.envs.initial_state import StartRanges
 from agile_rl.evaluation import (FlyToPoint, load_evaluation, markdown_table,
                                  run_episodes, summarize, wilson_interval,
@@ -176,6 +177,8 @@ def test_evaluate_recipe_and_plots_from_a_tiny_run(tmp_path):
   # evaluated with the controller it was trained with
   assert saved["metadata"]["rate_d_gains"] == [0.0, 0.5, 0.0]
   assert saved["metadata"]["rate_loop"] == "control"
+  assert controller_options(run / "checkpoint.pt") == {"rate_loop": "control",
+                                                       "rate_d_gains": (0.0, 0.5, 0.0)}
 
   figures = tmp_path / "figures"
   result = recipe("plots", "--runs", run, "--evaluations", out / "evaluation.json.gz",

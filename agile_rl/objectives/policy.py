@@ -13,6 +13,7 @@ from agile_rl.objectives.checkpoint import (FORMAT, load_checkpoint, read_state,
                                             save_checkpoint)
 from agile_rl.objectives.config import PPOConfig
 from agile_rl.objectives.networks import make_actor_critic
+from agile_rl.transforms.ctbr import D_GAINS
 
 
 class DeterministicPolicy(TensorDictModuleBase):
@@ -75,11 +76,23 @@ def read_policy(path):
                    f"or {FORMAT!r})")
 
 
+def controller_options(path):
+  """The `make_env` / `run_episodes` keyword arguments of the controller a
+  policy file or checkpoint was trained with: ``{"rate_loop": ...,
+  "rate_d_gains": (roll, pitch, yaw)}`` (files from before the option:
+  SPEC's, "control" and (1, 1, 1)). A policy flies as trained only with
+  them: ``make_env(n, **controller_options(path))``."""
+  config = read_policy(path)["config"]
+  return {"rate_loop": config.get("rate_loop", "control"),
+          "rate_d_gains": tuple(config.get("rate_d_gains", D_GAINS))}
+
+
 def load_policy(path):
   """The deterministic policy of a policy file (``policies/*.pt``) or a
   training checkpoint: reads ``"observation"`` (19 float32) and writes
-  ``"action"`` in [-1, 1]^4, for `make_env(...)` of any ``num_envs``. The
-  file is read as data (weights_only)."""
+  ``"action"`` in [-1, 1]^4, for `make_env(..., **controller_options(path))`
+  of any ``num_envs`` (the controller it was trained with). The file is read
+  as data (weights_only)."""
   state = read_policy(path)
   actor = build_actor(config_from_dict(state["config"]))
   actor.load_state_dict(state["actor"])
