@@ -3,13 +3,20 @@
     python recipes/ppo_sync_plus.py [--help]
 
 The same loop and evaluation as recipes/ppo_sync.py (the faithful recipe),
-with these changes, each measured in docs/learning.md (runs 2b-4b):
+with these changes, each measured in docs/learning.md (runs 2b-6b):
 
-- reward "sync_passage": the sync reward plus `GateProgress`, 10 per metre of
+- reward "sync_through": the sync reward plus `GateProgress`, 10 per metre of
   approach to the ring centre until the gate bonus is paid (a potential, so
   flying around the gate earns nothing that flying through it does not), and
   `GatePassage`, up to 100 once for crossing the gate plane inside the ring,
-  more the nearer the centre;
+  more the nearer the centre ("sync_passage", runs 3c-6a); and r_target paid
+  only once the drone has passed through the ring (`TargetAfterPassage`), so
+  that hovering at the target after flying around the gate is no longer a
+  stream worth more than the attempts (run 6b: the first run whose curriculum
+  reached the full ranges, best evaluation 48 % against 4b's 23 %);
+- the rate loop as fast as the thesis's (`--rate-d-gains 0 0 0`): time
+  constants 0.04 s roll and pitch instead of SPEC's D = 1's 0.08 s; its
+  policies fly with this controller (`agile_rl.controller_options`);
 - a curriculum over the start states (`--curriculum start_state`,
   agile_rl/objectives/curriculum.py): training starts with the gate hanging
   still and the drone on the gate's axis; each time 40 % of the training
@@ -35,14 +42,16 @@ with these changes, each measured in docs/learning.md (runs 2b-4b):
   [256, 256, 128] here, and enough for the hover (SPEC section 9).
 
 `GatePassage`, the separate clipping and the privileged critic came in one
-run (3c), fixed scales in the next (3d), value normalisation in 4b; the first
-three are not ablated one by one.
+run (3c), fixed scales in the next (3d), value normalisation in 4b, the fast
+rate loop in 6a, the gated target term in 6b; the first three are not
+ablated one by one, and the gated term was measured with the fast loop only.
 """
 
 from ppo import main
 
 if __name__ == "__main__":
-  main("ppo_sync_plus", reward="sync_passage", curriculum="start_state",
+  main("ppo_sync_plus", reward="sync_through", rate_d_gains=(0.0, 0.0, 0.0),
+       curriculum="start_state",
        curriculum_start=0.0, curriculum_step=0.1, curriculum_promote_at=0.4,
        curriculum_ghost_gate=True, observation_scales="fixed",
        clip_grad_separately=True, privileged_critic=True, normalize_value=True,
