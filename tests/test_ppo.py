@@ -78,13 +78,15 @@ def test_recipe_smoke_and_resume(recipe, tmp_path, sync_run):
 
 
 def test_sync_plus_recipe_runs_its_curriculum(tmp_path):
-  """ppo_sync_plus's real path: reward sync_passage, the start curriculum at
-  its first level with the ghost gate, fixed scales, separate clipping, the
-  privileged critic and value normalisation, all logged and checkpointed."""
+  """ppo_sync_plus's real path: reward sync_through with the fast rate loop,
+  the start curriculum at its first level with the ghost gate, fixed scales,
+  separate clipping, the privileged critic and value normalisation, all
+  logged and checkpointed."""
   result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "1024")
   assert result.returncode == 0, result.stderr[-3000:]
   state = load_checkpoint(os.path.join(tmp_path, "ppo_sync_plus_s0", "checkpoint.pt"))
-  assert state["config"]["reward"] == "sync_passage"
+  assert state["config"]["reward"] == "sync_through"
+  assert tuple(state["config"]["rate_d_gains"]) == (0.0, 0.0, 0.0)
   assert state["config"]["curriculum"] == "start_state"
   assert state["config"]["observation_scales"] == "fixed"
   assert state["config"]["clip_grad_separately"] and state["config"]["privileged_critic"]
@@ -94,8 +96,8 @@ def test_sync_plus_recipe_runs_its_curriculum(tmp_path):
   scalars = os.path.join(tmp_path, "ppo_sync_plus_s0", "scalars", "train")
   with open(os.path.join(scalars, "curriculum_gate_collides.csv")) as file:
     assert [line.split(",")[1].strip() for line in file] == ["0.0", "0.0"]
-  for name in ("reward_progress", "reward_passage", "grad_norm_actor",
-               "grad_norm_critic"):
+  for name in ("reward_progress", "reward_passage", "reward_target_after_passage",
+               "grad_norm_actor", "grad_norm_critic"):
     assert os.path.isfile(os.path.join(scalars, f"{name}.csv"))
 
 
