@@ -134,6 +134,14 @@ def train(config, resume=None, recipe="ppo"):
 
   if resume:
     state = load_checkpoint(resume, config)
+    # Options that differ from the checkpoint's (flags, or recipe defaults
+    # changed since) take effect from here on: say which.
+    plain = lambda value: list(value) if isinstance(value, (list, tuple)) else value
+    changed = [f"{name} {plain(state['config'][name])!r} -> {plain(value)!r}"
+               for name, value in config.to_dict().items()
+               if name in state["config"] and plain(state["config"][name]) != plain(value)]
+    if changed:
+      print(f"resumed with {'; '.join(changed)}", file=sys.stderr)
     actor.load_state_dict(state["actor"])
     critic.load_state_dict(state["critic"])
     optimizer.load_state_dict(state["optimizer"])

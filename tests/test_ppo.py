@@ -65,6 +65,7 @@ def test_recipe_smoke_and_resume(recipe, tmp_path, sync_run):
   result = run_recipe(recipe, run_dir, "--total-frames", "3072",
                       "--resume", checkpoint)
   assert result.returncode == 0, result.stderr[-3000:]
+  assert "resumed with total_frames 2048 -> 3072" in result.stderr
   assert frames_logged(run_dir, name) == [512, 1024, 1536, 2048, 2560, 3072]
   resumed = load_checkpoint(checkpoint)
   assert resumed["frames"] == 3072
