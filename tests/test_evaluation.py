@@ -97,8 +97,8 @@ SWING_START = (0.3, 1.5 * np.sin(0.3), 4.5 - 1.5 * np.cos(0.3) - 3.0)
 
 
 @pytest.mark.parametrize("hover_at, side", [
-    ((2.0, 0.0, 3.0), "ahead"),  # in the ring's path: its leading side comes
-    ((2.0, SWING_START[1], 3.0 + SWING_START[2]), "behind"),  # inside it: it swings away
+    ((2.0, 0.0, 3.0), "ahead_of_ring"),  # in the ring's path: its leading side comes
+    ((2.0, SWING_START[1], 3.0 + SWING_START[2]), "behind_ring"),  # inside it: it swings away
 ])
 def test_gate_contacts_are_told_by_the_side_of_the_ring(hover_at, side):
   """A drone that holds a point in the gate plane is swept by the ring; the
@@ -110,12 +110,12 @@ def test_gate_contacts_are_told_by_the_side_of_the_ring(hover_at, side):
   assert (episodes["crash_cause"] == 1).all()
   assert (episodes["step_count"] < 60).all()  # within a second of the release
   lead = episodes["final_lead"]
-  assert (lead > 0.1).all() if side == "ahead" else (lead < -0.1).all()
+  assert (lead > 0.1).all() if side == "ahead_of_ring" else (lead < -0.1).all()
   summary = summarize(episodes)
-  assert summary[f"gate_contacts_{side}_of_ring" if side == "ahead"
-                 else "gate_contacts_behind_ring"] == 2
-  assert f"trailing side (drone behind the moving ring) {2 if side == 'behind' else 0}" \
-      in markdown_table(summary)
+  assert summary[f"gate_contacts_{side}"] == 2
+  behind = summary["gate_contacts_behind_ring"]
+  assert f"trailing side (drone behind the moving ring) {behind}, leading side " \
+      f"{2 - behind}" in markdown_table(summary)
 
 
 def test_wilson_interval():

@@ -21,14 +21,14 @@ from torchrl.collectors import Collector
 from torchrl.envs.utils import ExplorationType
 
 from agile_rl.envs import make_env
-from agile_rl.objectives import make_actor_critic
+from agile_rl.objectives import PPOConfig, make_actor_critic
 
 ACTORS = {"thesis": (256, 256, 128), "small": (128, 128)}
 
 
 def add_arguments(parser):
   parser.add_argument("--num-envs", type=int, default=1024, help="simulations")
-  parser.add_argument("--horizon", type=int, default=32,
+  parser.add_argument("--horizon", type=int, default=PPOConfig.horizon,
                       help="control steps per env per batch")
   parser.add_argument("--nthread", type=int, default=os.cpu_count() or 1,
                       help="MuJoCo threads")

@@ -13,13 +13,10 @@ within the budget is reported as null, with the best evaluation reached.
 The ratio default / thesis of the seconds to 90 % is given when both reach it.
 """
 
-import csv
 import os
-import subprocess
-import sys
 import tempfile
 
-from agile_rl.bench.update_bench import RECIPE_DIR
+from agile_rl.bench.recipe_runs import check_recipe, read_scalars, run_recipe
 
 THRESHOLDS = (0.9, 0.975)
 CONFIGURATIONS = {
@@ -45,15 +42,9 @@ def add_arguments(parser):
   parser.add_argument("--seed", type=int, default=0)
 
 
-def _read(folder, group, name):
-  path = os.path.join(folder, "scalars", group, f"{name}.csv")
-  with open(path) as f:
-    return [(int(float(step)), float(value)) for step, value in csv.reader(f)]
-
-
 def _time_to_success(folder):
-  evaluations = _read(folder, "eval", "success_rate")
-  wall = dict(_read(folder, "train", "wall_time_s"))
+  evaluations = read_scalars(folder, "eval", "success_rate")
+  wall = dict(read_scalars(folder, "train", "wall_time_s"))
   result = {"evaluations": len(evaluations),
             "best_success": max((v for _, v in evaluations), default=None),
             "frames": max(wall), "wall_time_s": round(wall[max(wall)], 1)}
@@ -66,27 +57,17 @@ def _time_to_success(folder):
 
 
 def run(args):
-  if not os.path.isdir(RECIPE_DIR):
-    raise SystemExit(f"recipes/ not found at {RECIPE_DIR}: the train benchmark "
-                     "runs the recipes of a source checkout (pip install -e .)")
-  if not os.path.isfile(os.path.join(RECIPE_DIR, f"{args.recipe}.py")):
-    raise SystemExit(f"--recipe={args.recipe!r}: no recipes/{args.recipe}.py")
+  check_recipe(args.recipe)
   result = {"benchmark": "train", "cpus": os.cpu_count(), "recipe": args.recipe,
             "frames_budget": args.frames, "seed": args.seed}
   with tempfile.TemporaryDirectory() as tmp:
     for name, flags in CONFIGURATIONS.items():
-      command = [sys.executable, os.path.join(RECIPE_DIR, f"{args.recipe}.py"), *flags,
-                 "--total-frames", str(args.frames), "--eval-every", str(args.eval_every),
-                 "--seed", str(args.seed), "--logger", "csv", "--run-dir", tmp,
-                 "--run-name", name, "--eval-video-every", "0"]
+      flags = [*flags, "--total-frames", args.frames, "--eval-every", args.eval_every,
+               "--seed", args.seed, "--eval-video-every", 0]
       for option in ("num_envs", "minibatch_size", "eval_episodes"):
         if getattr(args, option):
-          command += ["--" + option.replace("_", "-"), str(getattr(args, option))]
-      out = subprocess.run(command, env=dict(os.environ, MUJOCO_GL="disable"),
-                           capture_output=True, text=True)
-      if out.returncode:
-        raise RuntimeError(f"{args.recipe} ({name}) failed:\n{out.stderr[-3000:]}")
-      result[name] = _time_to_success(os.path.join(tmp, name))
+          flags += ["--" + option.replace("_", "-"), getattr(args, option)]
+      result[name] = _time_to_success(run_recipe(args.recipe, flags, tmp, name))
   thesis, default = result["thesis"]["seconds_to_90"], result["default"]["seconds_to_90"]
   result["default_over_thesis_seconds_to_90"] = (
       round(default / thesis, 3) if thesis and default else None)

@@ -12,19 +12,15 @@ alternate the two recipes; figures are medians over rounds, the ratio
 plus / sync the median of the per-round ratios.
 """
 
-import csv
 import os
-import subprocess
-import sys
 import tempfile
 
 import numpy as np
 
+from agile_rl.bench.recipe_runs import check_recipe, read_scalars, run_recipe
 from agile_rl.objectives.config import PPOConfig
 
 RECIPES = ("ppo_sync", "ppo_sync_plus")
-RECIPE_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(
-    os.path.abspath(__file__)))), "recipes")
 
 
 def add_arguments(parser):
@@ -37,33 +33,22 @@ def add_arguments(parser):
                       help="alternating rounds of the two recipes")
 
 
-def _column(run_dir, name):
-  with open(os.path.join(run_dir, "scalars", "train", f"{name}.csv")) as f:
-    return np.array([float(row[1]) for row in csv.reader(f)])
-
-
-def _run_recipe(recipe, args, run_dir):
+def _update_times(recipe, args, run_dir):
   """One short training run; returns per-iteration (update s, iteration s)."""
   batch = args.num_envs * args.horizon
-  command = [sys.executable, os.path.join(RECIPE_DIR, f"{recipe}.py"),
-             "--num-envs", str(args.num_envs), "--horizon", str(args.horizon),
-             "--minibatch-size", str(args.minibatch_size),
-             "--total-frames", str(batch * args.iterations), "--eval-every", "0",
-             "--logger", "csv", "--run-dir", run_dir, "--run-name", recipe]
-  env = dict(os.environ, MUJOCO_GL="disable")
-  out = subprocess.run(command, env=env, capture_output=True, text=True)
-  if out.returncode:
-    raise RuntimeError(f"{recipe} failed:\n{out.stderr[-3000:]}")
-  folder = os.path.join(run_dir, recipe)
-  share = _column(folder, "update_share")[1:]
-  iteration = batch / _column(folder, "env_steps_per_s")[1:]
+  folder = run_recipe(recipe, ["--num-envs", args.num_envs, "--horizon", args.horizon,
+                               "--minibatch-size", args.minibatch_size,
+                               "--total-frames", batch * args.iterations,
+                               "--eval-every", 0], run_dir, recipe)
+  column = lambda name: np.array([v for _, v in read_scalars(folder, "train", name)])
+  share = column("update_share")[1:]
+  iteration = batch / column("env_steps_per_s")[1:]
   return share * iteration, iteration
 
 
 def run(args):
-  if not os.path.isdir(RECIPE_DIR):
-    raise SystemExit(f"recipes/ not found at {RECIPE_DIR}: the update benchmark "
-                     "runs the recipes of a source checkout (pip install -e .)")
+  for recipe in RECIPES:
+    check_recipe(recipe)
   if args.iterations < 2:
     raise SystemExit(f"--iterations={args.iterations}; allowed values: integers >= 2")
   batch = args.num_envs * args.horizon
@@ -72,7 +57,7 @@ def run(args):
   with tempfile.TemporaryDirectory() as tmp:
     for round_ in range(args.rounds):
       for recipe in RECIPES:
-        update, iteration = _run_recipe(recipe, args, os.path.join(tmp, str(round_)))
+        update, iteration = _update_times(recipe, args, os.path.join(tmp, str(round_)))
         samples[recipe].append(epochs * batch / np.median(update))
         shares[recipe].append(float(np.median(update / iteration)))
   result = {"benchmark": "update", "cpus": os.cpu_count(), "num_envs": args.num_envs,
