@@ -25,7 +25,7 @@ from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 from torchrl.record.loggers import CSVLogger, WandbLogger
 
-from agile_rl.envs import make_env
+from agile_rl.envs import find_transforms, make_env
 from agile_rl.envs.factory import load_start_state_dicts, start_state_dicts
 from agile_rl.envs.termination import MAX_EPISODE_STEPS
 from agile_rl.evaluation import run_episodes, summarize
@@ -35,6 +35,7 @@ from agile_rl.objectives.curriculum import CURRICULA
 from agile_rl.objectives.networks import GaussianHead, make_actor_critic
 from agile_rl.objectives.policy import DeterministicPolicy
 from agile_rl.transforms.episode import CRASHED, NOT_PASSED, SUCCESS
+from agile_rl.transforms.rewards import GatePassage
 
 
 def parse_args(recipe, argv=None, **defaults):
@@ -97,9 +98,16 @@ def train(config, resume=None, recipe="ppo"):
         # the episodes that end in the first 700 steps after a promotion
         # began at the previous level: not counted
         settle=-(-MAX_EPISODE_STEPS // config.horizon), **options)
+  passages = find_transforms(env, GatePassage)
   def apply_curriculum():
     env.base_env.set_ranges(curriculum.ranges)
     env.base_env.set_gate_solid_fraction(curriculum.gate_solid_fraction)
+    if config.curriculum_passage_opening:
+      for passage in passages:
+        passage.opening = passage_opening(curriculum.progress)
+  def passage_opening(progress):
+    first, last = config.passage_opening, config.curriculum_passage_opening
+    return first + progress * (last - first)
   if curriculum is not None:
     apply_curriculum()
   actor, critic, observation_norm = make_actor_critic(
@@ -315,6 +323,8 @@ def train(config, resume=None, recipe="ppo"):
         values["train/curriculum_gate_angle"] = curriculum.gate_angle_bound
         values["train/curriculum_gate_collides"] = float(curriculum.gate_collides)
         values["train/curriculum_gate_solid_fraction"] = curriculum.gate_solid_fraction
+        if passages:
+          values["train/passage_opening"] = passages[0].opening
       log(values, frames)
       progress.update(batch.numel())
       progress.set_postfix(steps_per_s=f"{values['train/env_steps_per_s']:,.0f}",

@@ -49,3 +49,18 @@ def make_env(num_envs, num_workers=1, reward="sync", ranges="train", seed=None,
                        training=training, **base_kwargs)
   return TransformedEnv(base, Compose(
       controller, GateObservation(), rewards, EpisodeStats()))
+
+
+def find_transforms(env, kind):
+  """The transforms of `env`'s stack that are instances of `kind`, in order,
+  nested `Compose`s searched (e.g. ``find_transforms(env, GatePassage)`` for
+  a term of the reward's Compose, to change its parameters during training)."""
+  found = []
+  def search(transform):
+    if isinstance(transform, Compose):
+      for child in transform:
+        search(child)
+    elif isinstance(transform, kind):
+      found.append(transform)
+  search(env.transform)
+  return found

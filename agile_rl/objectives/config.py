@@ -129,6 +129,12 @@ class PPOConfig:
   """"start_state" only: the gate does not collide at any level up to the
   full ranges; then it turns solid in a growing share of the simulations,
   curriculum_step more at each promotion."""
+  curriculum_passage_opening: float = 0.0
+  """The `GatePassage` opening [m] at the curriculum's last level; from
+  passage_opening at the first level it narrows in step with the levels
+  (`curriculum.progress`), so a passage off the centre earns less as the
+  swings widen, and at 0.1 only one inside the bonus sphere's radius opens
+  r_target of "sync_through". 0: passage_opening at every level."""
   curriculum_promote_at: float = 0.7
   """Training success rate (over the last 10 iterations' ended episodes) that promotes."""
   curriculum_demote_at: float = 0.0
@@ -197,6 +203,21 @@ class PPOConfig:
     if not 0 < self.passage_opening <= PASSAGE_OPENING + 1e-9:
       raise ValueError(f"passage_opening={self.passage_opening!r}; allowed "
                        "values: (0, 0.205] m")
+    if self.curriculum_passage_opening:
+      if not 0 < self.curriculum_passage_opening <= self.passage_opening:
+        raise ValueError(
+            f"curriculum_passage_opening={self.curriculum_passage_opening!r}; "
+            f"allowed values: 0 (off) or (0, passage_opening="
+            f"{self.passage_opening!r}] m")
+      if self.curriculum == "none":
+        raise ValueError("curriculum_passage_opening needs a curriculum "
+                         "(got curriculum='none')")
+      from agile_rl.transforms.rewards import GatePassage, REWARDS
+      if GatePassage not in REWARDS[self.reward]:
+        raise ValueError(
+            f"curriculum_passage_opening needs a reward with GatePassage; "
+            f"allowed: {', '.join(repr(name) for name, terms in REWARDS.items() if GatePassage in terms)}"
+            f" (got reward={self.reward!r})")
     if len(self.rate_d_gains) != 3 or min(self.rate_d_gains) < 0:
       raise ValueError(f"rate_d_gains={tuple(self.rate_d_gains)!r}; allowed "
                        "values: three gains >= 0 (roll, pitch, yaw)")

@@ -52,6 +52,12 @@ class _SuccessCurriculum:
     return self.level >= self.final
 
   @property
+  def progress(self):
+    """How far the levels have come, 0 at the first level to 1 at the last."""
+    span = self.final - self.first_level
+    return 1.0 if span <= 0 else (self.level - self.first_level) / span
+
+  @property
   def gate_collides(self):
     """Whether the drone collides with the gate in every simulation."""
     return self.gate_solid_fraction == 1.0
