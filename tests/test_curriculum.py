@@ -132,3 +132,28 @@ def test_demotes_after_a_whole_failing_window_not_below_the_first_level():
   assert curriculum.level == pytest.approx(0.1)
   with pytest.raises(ValueError, match="curriculum_demote_at"):
     StartCurriculum(promote_at=0.4, demote_at=0.4)
+
+
+def test_progress_runs_from_the_first_level_to_the_last():
+  curriculum = StartCurriculum("train", start=0.2, step=0.4, window=1, min_episodes=1)
+  progress = [curriculum.progress]
+  while not curriculum.done:
+    assert curriculum.update(1, 1)
+    progress.append(curriculum.progress)
+  assert progress == pytest.approx([0.0, 0.5, 1.0])
+  assert StartCurriculum("train", start=1.0).progress == 1.0  # no levels to go
+  widening = StartCurriculum("train", step=0.5, ghost_widening=True)
+  assert widening.final == 2.0 and widening.progress == 0.0
+
+
+def test_narrowing_passage_needs_a_curriculum_and_a_passage_term():
+  from agile_rl.objectives.config import PPOConfig
+  with pytest.raises(ValueError, match="curriculum_passage_opening needs a curriculum"):
+    PPOConfig(reward="sync_through", curriculum_passage_opening=0.1)
+  with pytest.raises(ValueError, match="needs a reward with GatePassage; allowed: 'sync_passage'"):
+    PPOConfig(reward="sync", curriculum="start_state", curriculum_passage_opening=0.1)
+  with pytest.raises(ValueError, match=r"curriculum_passage_opening=0.3; allowed values: 0 \(off\)"):
+    PPOConfig(reward="sync_through", curriculum="start_state",
+              curriculum_passage_opening=0.3)
+  assert PPOConfig(reward="sync_through", curriculum="start_state",
+                   curriculum_passage_opening=0.1).curriculum_passage_opening == 0.1

@@ -102,6 +102,23 @@ def test_sync_plus_recipe_runs_its_curriculum(tmp_path):
     assert os.path.isfile(os.path.join(scalars, f"{name}.csv"))
 
 
+def test_curriculum_narrows_the_passage_opening(tmp_path):
+  """--curriculum-passage-opening sets GatePassage's opening from the
+  curriculum's progress: passage_opening at the first level, the given
+  opening at the last (a run started there, since a tiny run ends no episode
+  that could promote it)."""
+  for start, opening in (("0.0", 0.205), ("1.0", 0.1)):
+    run_dir = tmp_path / start
+    result = run_recipe("ppo_sync_plus", run_dir, "--total-frames", "512",
+                        "--curriculum-start", start,
+                        "--curriculum-passage-opening", "0.1", "--logger", "csv")
+    assert result.returncode == 0, result.stderr[-3000:]
+    path = os.path.join(run_dir, "ppo_sync_plus_s0", "scalars", "train",
+                        "passage_opening.csv")
+    with open(path) as file:
+      assert [float(line.split(",")[1]) for line in file] == pytest.approx([opening])
+
+
 def test_first_minibatch_kl_is_zero(sync_run):
   path = os.path.join(sync_run, "ppo_sync_s0", "scalars", "train",
                       "kl_first_minibatch.csv")
