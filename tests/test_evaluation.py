@@ -14,7 +14,7 @@ from agile_rl.envs.initial_state import StartRanges
 from agile_rl.evaluation import (FlyToPoint, load_evaluation, markdown_table,
                                  run_episodes, summarize, wilson_interval,
                                  write_evaluation)
-from agile_rl.transforms.episode import CRASHED, SUCCESS
+from agile_rl.transforms.episode import CRASHED, NOT_PASSED, SUCCESS
 
 RECIPES = os.path.join(os.path.dirname(__file__), os.pardir, "recipes")
 # The gate hangs still (theta0 = 0, ring centre at (2, 0, 3)); the drone
@@ -66,6 +66,9 @@ def test_scripted_flight_through_a_still_gate_succeeds():
   # straight through a still ring: no sideways velocity relative to it
   assert (episodes["traversal_mismatch"] < 0.05).all()
   assert (episodes["traversal_lead"] == 0).all()  # a still ring has no sides
+  assert (episodes["crossing_miss"] < 0.05).all()
+  assert summarize(episodes)["gate_plane_crossings"] == {
+      "within_bonus_radius": 4, "inside_ring": 0, "beside_ring": 0, "never": 0}
   np.testing.assert_allclose(episodes["start_drone_position"], [[-1.0, 0.0, 3.0]] * 4,
                              atol=1e-6)
   # The traversal step is where the recorded path passes x = 2 m.
@@ -82,6 +85,7 @@ def test_scripted_flight_into_the_bar_crashes():
   assert (episodes["outcome"] == CRASHED).all()
   assert not episodes["traversed"].any()
   assert (episodes["crash_cause"] == 1).all()  # gate contact
+  assert not (episodes["crossing_miss"] < 0.205).any()  # not through the ring
   assert np.isnan(episodes["traversal_mismatch"]).all()
   assert np.isfinite(episodes["final_mismatch"]).all()
   assert summarize(episodes)["median_gate_contact_mismatch"] == pytest.approx(
@@ -90,6 +94,21 @@ def test_scripted_flight_into_the_bar_crashes():
   path = result["trajectories"]["drone_position"][0]
   assert 1.7 < path[crash - 1, 0] < 2.1  # at the bar's plane, x = 2 m
   assert np.isnan(path[crash:]).all() and np.isfinite(path[:crash]).all()
+
+
+def test_flight_through_the_ring_off_its_centre_is_not_a_traversal():
+  """0.15 m above the centre of a still ring: through the opening (0.205 m
+  before the drone's sphere touches the tube), outside the bonus sphere."""
+  ranges = StartRanges(gate_angle=(0.0, 0.0), drone_x=(-1.0, -1.0),
+                       drone_y=(0.0, 0.0), drone_z=(0.15, 0.15))
+  episodes = run_episodes(FlyToPoint((4.0, 0.0, 3.15)), 2, ranges=ranges,
+                          num_envs=2)["episodes"]
+  assert (episodes["outcome"] == NOT_PASSED).all()
+  assert episodes["traversed_strict"].all() and not episodes["traversed"].any()
+  np.testing.assert_allclose(episodes["crossing_miss"], 0.15, atol=0.02)
+  summary = summarize(episodes)
+  assert summary["gate_plane_crossings"]["inside_ring"] == 2
+  assert "elsewhere inside the ring 2, beside it 0, never 0" in markdown_table(summary)
 
 
 # The gate released from theta0 = 0.3 rad: ring centre at (2, 0.443, 3.067) m.
@@ -141,10 +160,13 @@ def test_evaluation_files_round_trip(tmp_path):
   assert loaded["trajectories"]["drone_position"].shape == (1, 700, 3)
   table = open(table_path).read()
   assert "| success | 3 | 100.00 |" in table and "97.52" in table
-  # header, rule, four rows; no crashes line; the relative velocity at traversals
+  # header, rule, four rows; no crashes line; the relative velocity at
+  # traversals; where the gate plane was crossed
   lines = markdown_table(summary).splitlines()
-  assert len(lines) == 8 and not any(line.startswith("crashes") for line in lines)
-  assert lines[-1].startswith("sideways velocity relative to the ring, median: at traversals")
+  assert len(lines) == 10 and not any(line.startswith("crashes") for line in lines)
+  assert lines[-3].startswith("sideways velocity relative to the ring, median: at traversals")
+  assert lines[-1] == ("first crossing of the gate plane: within the bonus radius "
+                       "(0.1 m) 3, elsewhere inside the ring 0, beside it 0, never 0")
 
 
 def test_bad_arguments_are_named():

@@ -16,7 +16,7 @@ from agile_rl.envs.initial_state import TARGET_POSITION, start_ranges
 from agile_rl.envs.termination import MAX_EPISODE_STEPS, crash_cause
 from agile_rl.transforms.ctbr import D_GAINS
 from agile_rl.transforms.episode import CRASHED
-from agile_rl.transforms.rewards import GATE_BONUS, make_reward
+from agile_rl.transforms.rewards import GATE_BONUS, gate_plane_crossing, make_reward
 
 EPISODE_FIELDS = {
     # name: (unit, meaning)
@@ -42,6 +42,9 @@ EPISODE_FIELDS = {
                        "the traversal step: > 0 ahead of the moving ring, < 0 behind "
                        "it (its trailing side), 0 still ring, NaN never"),
     "final_lead": ("m", "the same at the episode's last step (a crash's instant)"),
+    "crossing_miss": ("m", "in-plane distance from the ring centre where the drone "
+                      "first crossed the gate plane in +x (< 0.1 the bonus "
+                      "sphere's radius, < 0.205 inside the ring), NaN never"),
 }
 
 TRAJECTORY_FIELDS = {
@@ -102,6 +105,7 @@ def run_episodes(policy, episodes, ranges="train", seed=0, reward="sync",
     closest = torch.full((num_envs,), float("inf"))
     at_traversal = torch.full((num_envs,), float("nan"))
     lead_at_traversal = torch.full((num_envs,), float("nan"))
+    crossing_miss = torch.full((num_envs,), float("nan"))
     step = 0
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
       while (finished < quota).any():
@@ -118,6 +122,10 @@ def run_episodes(policy, episodes, ranges="train", seed=0, reward="sync",
         first = transition["episode", "traversed"].squeeze(-1) & at_traversal.isnan()
         at_traversal = torch.where(first, mismatch, at_traversal)
         lead_at_traversal = torch.where(first, lead, lead_at_traversal)
+        crossing, miss = gate_plane_crossing(
+            td["drone", "position"].float(), drone, td["gate", "position"].float(), gate)
+        crossing = crossing.squeeze(-1) & crossing_miss.isnan()
+        crossing_miss = torch.where(crossing, miss.squeeze(-1), crossing_miss)
         if step < MAX_EPISODE_STEPS and trajectories:
           _record_path(paths, env, transition, trajectories)
         step += 1
@@ -141,6 +149,7 @@ def run_episodes(policy, episodes, ranges="train", seed=0, reward="sync",
           records["final_mismatch"].append(mismatch[ids])
           records["traversal_lead"].append(lead_at_traversal[ids])
           records["final_lead"].append(lead[ids])
+          records["crossing_miss"].append(crossing_miss[ids])
           cause = crash_cause(drone[ids].numpy(),
                               transition["drone", "quaternion"][ids].float().numpy(),
                               gate[ids].numpy())
@@ -155,6 +164,7 @@ def run_episodes(policy, episodes, ranges="train", seed=0, reward="sync",
           closest[ids] = float("inf")
           at_traversal[ids] = float("nan")
           lead_at_traversal[ids] = float("nan")
+          crossing_miss[ids] = float("nan")
         td = td_next
   finally:
     env.close()

@@ -48,6 +48,12 @@ def markdown_table(summary, title="", thesis_policy=None, ranges=None):
     lines += ["", f"gate contacts on the ring's trailing side (drone behind the "
               f"moving ring) {summary['gate_contacts_behind_ring']}, leading side "
               f"{summary['gate_contacts_ahead_of_ring']}"]
+  crossings = summary.get("gate_plane_crossings")
+  if crossings:
+    lines += ["", f"first crossing of the gate plane: within the bonus radius "
+              f"(0.1 m) {crossings['within_bonus_radius']}, elsewhere inside the "
+              f"ring {crossings['inside_ring']}, beside it {crossings['beside_ring']}, "
+              f"never {crossings['never']}"]
   return "\n".join(lines) + "\n"
 
 

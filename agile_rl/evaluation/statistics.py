@@ -6,6 +6,7 @@ import numpy as np
 
 from agile_rl.envs.termination import CRASH_CAUSES
 from agile_rl.transforms.episode import CRASHED, NOT_PASSED, SUCCESS
+from agile_rl.transforms.rewards import GATE_RADIUS, PASSAGE_OPENING
 
 Z_95 = 1.959963984540054
 """Standard normal quantile of a two-sided 95 % interval."""
@@ -75,6 +76,19 @@ def summarize(episodes):
     traversal = np.asarray(episodes["traversal_lead"])
     traversal = traversal[np.isfinite(traversal)]
     summary["median_traversal_lead"] = float(np.median(traversal)) if traversal.size else None
+  if "crossing_miss" in episodes:
+    # where the first crossing of the gate plane went: the bonus sphere,
+    # the rest of the opening (passed, no bonus), or beside the ring
+    miss = np.asarray(episodes["crossing_miss"])
+    crossed = np.isfinite(miss)
+    summary["gate_plane_crossings"] = {
+        "within_bonus_radius": int((miss[crossed] < GATE_RADIUS).sum()),
+        "inside_ring": int(((miss[crossed] >= GATE_RADIUS)
+                            & (miss[crossed] < PASSAGE_OPENING)).sum()),
+        "beside_ring": int((miss[crossed] >= PASSAGE_OPENING).sum()),
+        "never": int((~crossed).sum())}
+    summary["median_crossing_miss"] = (float(np.median(miss[crossed]))
+                                       if crossed.any() else None)
   steps = np.asarray(episodes["traversal_step"])[success]
   summary["median_traversal_step"] = float(np.median(steps)) if steps.size else None
   return summary
