@@ -14,6 +14,13 @@ with these changes, each measured in docs/learning.md (runs 2b-6b):
   that hovering at the target after flying around the gate is no longer a
   stream worth more than the attempts (run 6b: the first run whose curriculum
   reached the full ranges, best evaluation 48 % against 4b's 23 %);
+- the passage narrowed with the curriculum (`--curriculum-passage-opening
+  0.1`): `GatePassage`'s opening shrinks from 0.205 m at the first level to
+  the bonus sphere's 0.1 m at the full ranges, so passing the ring off its
+  centre earns less as the swings widen and, at the full ranges, opens
+  r_target only inside the 0.1 m the thesis's traversal asks for (run 7a:
+  81 % success on the train ranges against 6b's 43 %; the same opening from
+  the first level, run 5d, never left it);
 - the rate loop as fast as the thesis's (`--rate-d-gains 0 0 0`): time
   constants 0.04 s roll and pitch instead of SPEC's D = 1's 0.08 s; its
   policies fly with this controller (`agile_rl.controller_options`);
@@ -43,15 +50,16 @@ with these changes, each measured in docs/learning.md (runs 2b-6b):
 
 `GatePassage`, the separate clipping and the privileged critic came in one
 run (3c), fixed scales in the next (3d), value normalisation in 4b, the fast
-rate loop in 6a, the gated target term in 6b; the first three are not
-ablated one by one, and the gated term was measured with the fast loop only.
+rate loop in 6a, the gated target term in 6b, the narrowing passage in 7a; the
+first three are not ablated one by one, and the last two were measured with
+the fast loop only.
 """
 
 from ppo import main
 
 if __name__ == "__main__":
   main("ppo_sync_plus", reward="sync_through", rate_d_gains=(0.0, 0.0, 0.0),
-       curriculum="start_state",
+       curriculum="start_state", curriculum_passage_opening=0.1,
        curriculum_start=0.0, curriculum_step=0.1, curriculum_promote_at=0.4,
        curriculum_ghost_gate=True, observation_scales="fixed",
        clip_grad_separately=True, privileged_critic=True, normalize_value=True,

@@ -80,7 +80,8 @@ def test_recipe_smoke_and_resume(recipe, tmp_path, sync_run):
 
 def test_sync_plus_recipe_runs_its_curriculum(tmp_path):
   """ppo_sync_plus's real path: reward sync_through with the fast rate loop,
-  the start curriculum at its first level with the ghost gate, fixed scales,
+  the start curriculum at its first level with the ghost gate and the
+  passage narrowing with its levels (0.205 m at the first), fixed scales,
   separate clipping, the privileged critic and value normalisation, all
   logged and checkpointed."""
   result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "1024")
@@ -89,6 +90,7 @@ def test_sync_plus_recipe_runs_its_curriculum(tmp_path):
   assert state["config"]["reward"] == "sync_through"
   assert tuple(state["config"]["rate_d_gains"]) == (0.0, 0.0, 0.0)
   assert state["config"]["curriculum"] == "start_state"
+  assert state["config"]["curriculum_passage_opening"] == 0.1
   assert state["config"]["observation_scales"] == "fixed"
   assert state["config"]["clip_grad_separately"] and state["config"]["privileged_critic"]
   assert state["config"]["normalize_value"]
@@ -97,26 +99,25 @@ def test_sync_plus_recipe_runs_its_curriculum(tmp_path):
   scalars = os.path.join(tmp_path, "ppo_sync_plus_s0", "scalars", "train")
   with open(os.path.join(scalars, "curriculum_gate_collides.csv")) as file:
     assert [line.split(",")[1].strip() for line in file] == ["0.0", "0.0"]
+  with open(os.path.join(scalars, "passage_opening.csv")) as file:
+    assert [float(line.split(",")[1]) for line in file] == pytest.approx([0.205] * 2)
   for name in ("reward_progress", "reward_passage", "reward_target_after_passage",
                "grad_norm_actor", "grad_norm_critic"):
     assert os.path.isfile(os.path.join(scalars, f"{name}.csv"))
 
 
 def test_curriculum_narrows_the_passage_opening(tmp_path):
-  """--curriculum-passage-opening sets GatePassage's opening from the
-  curriculum's progress: passage_opening at the first level, the given
-  opening at the last (a run started there, since a tiny run ends no episode
-  that could promote it)."""
-  for start, opening in (("0.0", 0.205), ("1.0", 0.1)):
-    run_dir = tmp_path / start
-    result = run_recipe("ppo_sync_plus", run_dir, "--total-frames", "512",
-                        "--curriculum-start", start,
-                        "--curriculum-passage-opening", "0.1", "--logger", "csv")
-    assert result.returncode == 0, result.stderr[-3000:]
-    path = os.path.join(run_dir, "ppo_sync_plus_s0", "scalars", "train",
-                        "passage_opening.csv")
-    with open(path) as file:
-      assert [float(line.split(",")[1]) for line in file] == pytest.approx([opening])
+  """The passage's opening follows the curriculum's progress: 0.205 m at the
+  first level (the test above), --curriculum-passage-opening at the last (a
+  run started there: a tiny run ends no episode that could promote it)."""
+  result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "512",
+                      "--curriculum-start", "1.0", "--curriculum-passage-opening",
+                      "0.12", "--logger", "csv")
+  assert result.returncode == 0, result.stderr[-3000:]
+  path = os.path.join(tmp_path, "ppo_sync_plus_s0", "scalars", "train",
+                      "passage_opening.csv")
+  with open(path) as file:
+    assert [float(line.split(",")[1]) for line in file] == pytest.approx([0.12])
 
 
 def test_first_minibatch_kl_is_zero(sync_run):
