@@ -157,6 +157,12 @@ def test_evaluation_files_round_trip(tmp_path):
   loaded = load_evaluation(json_path)
   assert loaded["summary"]["success"]["count"] == 3
   np.testing.assert_array_equal(loaded["episodes"]["outcome"], result["episodes"]["outcome"])
+  # NaN (an episode that never crossed the plane) is written as null and read back
+  never = dict(result["episodes"], crossing_miss=np.array([np.nan, 0.02, 0.03]))
+  write_evaluation(tmp_path / "never", dict(result, episodes=never), summarize(never), {})
+  reloaded = load_evaluation(tmp_path / "never" / "evaluation.json.gz")["episodes"]
+  assert reloaded["crossing_miss"].dtype == float and np.isnan(reloaded["crossing_miss"][0])
+  assert summarize(reloaded)["gate_plane_crossings"]["never"] == 1
   assert loaded["trajectories"]["drone_position"].shape == (1, 700, 3)
   table = open(table_path).read()
   assert "| success | 3 | 100.00 |" in table and "97.52" in table

@@ -92,6 +92,10 @@ def load_evaluation(path):
     payload[group] = {name: np.array(values, dtype=float if group == "trajectories"
                                      else None)
                       for name, values in payload[group].items()}
+  for name, values in payload["episodes"].items():
+    if values.dtype == object:  # a float field with NaN, written as null
+      payload["episodes"][name] = np.array(
+          [np.nan if value is None else value for value in values], dtype=float)
   for name in ("traversed", "traversed_strict", "strict_success"):
     if name in payload["episodes"]:
       payload["episodes"][name] = payload["episodes"][name].astype(bool)
