@@ -102,12 +102,10 @@ def train(config, resume=None, recipe="ppo"):
   def apply_curriculum():
     env.base_env.set_ranges(curriculum.ranges)
     env.base_env.set_gate_solid_fraction(curriculum.gate_solid_fraction)
-    if config.curriculum_passage_opening:
+    if config.curriculum_passage_opening:  # narrows in step with the levels
+      first, last = config.passage_opening, config.curriculum_passage_opening
       for passage in passages:
-        passage.opening = passage_opening(curriculum.progress)
-  def passage_opening(progress):
-    first, last = config.passage_opening, config.curriculum_passage_opening
-    return first + progress * (last - first)
+        passage.opening = first + curriculum.progress * (last - first)
   if curriculum is not None:
     apply_curriculum()
   actor, critic, observation_norm = make_actor_critic(
