@@ -79,16 +79,14 @@ def summarize(episodes):
   if "crossing_miss" in episodes:
     # where the first crossing of the gate plane went: the bonus sphere,
     # the rest of the opening (passed, no bonus), or beside the ring
-    miss = np.asarray(episodes["crossing_miss"])
-    crossed = np.isfinite(miss)
+    miss = np.asarray(episodes["crossing_miss"], dtype=float)  # m
+    crossed = miss[np.isfinite(miss)]
     summary["gate_plane_crossings"] = {
-        "within_bonus_radius": int((miss[crossed] < GATE_RADIUS).sum()),
-        "inside_ring": int(((miss[crossed] >= GATE_RADIUS)
-                            & (miss[crossed] < PASSAGE_OPENING)).sum()),
-        "beside_ring": int((miss[crossed] >= PASSAGE_OPENING).sum()),
-        "never": int((~crossed).sum())}
-    summary["median_crossing_miss"] = (float(np.median(miss[crossed]))
-                                       if crossed.any() else None)
+        "within_bonus_radius": int((crossed < GATE_RADIUS).sum()),
+        "inside_ring": int(((crossed >= GATE_RADIUS) & (crossed < PASSAGE_OPENING)).sum()),
+        "beside_ring": int((crossed >= PASSAGE_OPENING).sum()),
+        "never": int(miss.size - crossed.size)}
+    summary["median_crossing_miss"] = float(np.median(crossed)) if crossed.size else None
   steps = np.asarray(episodes["traversal_step"])[success]
   summary["median_traversal_step"] = float(np.median(steps)) if steps.size else None
   return summary

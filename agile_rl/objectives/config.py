@@ -158,7 +158,7 @@ class PPOConfig:
   """Name of the run; empty: the recipe's name, the reward and the seed."""
 
   def __post_init__(self):
-    from agile_rl.transforms.rewards import REWARDS
+    from agile_rl.transforms.rewards import PASSAGE_OPENING, REWARDS, GatePassage
     from agile_rl.envs.initial_state import RANGES
     from agile_rl.objectives.networks import DISTRIBUTIONS
     choices = {"reward": tuple(REWARDS), "ranges": tuple(RANGES),
@@ -199,7 +199,6 @@ class PPOConfig:
           f"num_envs x horizon = {self.frames_per_batch} samples")
     if not self.gate_bonus >= 0:
       raise ValueError(f"gate_bonus={self.gate_bonus!r}; allowed values: >= 0")
-    from agile_rl.transforms.rewards import PASSAGE_OPENING
     if not 0 < self.passage_opening <= PASSAGE_OPENING + 1e-9:
       raise ValueError(f"passage_opening={self.passage_opening!r}; allowed "
                        "values: (0, 0.205] m")
@@ -212,12 +211,12 @@ class PPOConfig:
       if self.curriculum == "none":
         raise ValueError("curriculum_passage_opening needs a curriculum "
                          "(got curriculum='none')")
-      from agile_rl.transforms.rewards import GatePassage, REWARDS
       if GatePassage not in REWARDS[self.reward]:
+        with_passage = [repr(name) for name, terms in REWARDS.items()
+                        if GatePassage in terms]
         raise ValueError(
-            f"curriculum_passage_opening needs a reward with GatePassage; "
-            f"allowed: {', '.join(repr(name) for name, terms in REWARDS.items() if GatePassage in terms)}"
-            f" (got reward={self.reward!r})")
+            "curriculum_passage_opening needs a reward with GatePassage; "
+            f"allowed: {', '.join(with_passage)} (got reward={self.reward!r})")
     if len(self.rate_d_gains) != 3 or min(self.rate_d_gains) < 0:
       raise ValueError(f"rate_d_gains={tuple(self.rate_d_gains)!r}; allowed "
                        "values: three gains >= 0 (roll, pitch, yaw)")
