@@ -157,3 +157,24 @@ def test_narrowing_passage_needs_a_curriculum_and_a_passage_term():
               curriculum_passage_opening=0.3)
   assert PPOConfig(reward="sync_through", curriculum="start_state",
                    curriculum_passage_opening=0.1).curriculum_passage_opening == 0.1
+
+
+def test_patience_promotes_a_level_that_plateaus_below_the_rate():
+  curriculum = StartCurriculum("train", step=0.5, promote_at=0.5, window=2,
+                               min_episodes=10, settle=1, patience=4)
+  # 20 % success, settling included: the fourth iteration at a level promotes
+  changes = [curriculum.update(20, 100) for _ in range(8)]
+  assert changes == [False, False, False, True] * 2 and curriculum.done
+  assert not curriculum.update(0, 100)  # the last level is kept
+  resumed = StartCurriculum("train", step=0.5, promote_at=0.5, window=2,
+                            min_episodes=10, patience=3)
+  resumed.update(20, 100)
+  state = resumed.state_dict()  # a checkpoint one iteration into level 0
+  resumed.update(20, 100)
+  resumed.load_state_dict(state)
+  assert [resumed.update(20, 100) for _ in range(2)] == [False, True]
+  with pytest.raises(ValueError, match="curriculum_patience"):
+    StartCurriculum(patience=-1)
+  from agile_rl.objectives.config import PPOConfig
+  with pytest.raises(ValueError, match="curriculum_patience_frames"):
+    PPOConfig(curriculum="start_state", curriculum_patience_frames=-5)

@@ -140,6 +140,10 @@ class PPOConfig:
   curriculum_demote_at: float = 0.0
   """Training success rate under which 10 iterations demote by curriculum_step
   (0: never)."""
+  curriculum_patience_frames: int = 0
+  """Env steps after which a level promotes even below curriculum_promote_at
+  (rounded up to whole iterations; 0: never), so that a plateau below the
+  promotion rate does not hold a run at one level to the end of its budget."""
   eval_every: int = 50
   """Iterations between deterministic evaluations (0: never)."""
   eval_episodes: int = 256
@@ -190,6 +194,10 @@ class PPOConfig:
       raise ValueError(f"curriculum_demote_at={self.curriculum_demote_at!r}; "
                        f"allowed values: [0, curriculum_promote_at="
                        f"{self.curriculum_promote_at!r})")
+    if self.curriculum_patience_frames < 0:
+      raise ValueError(f"curriculum_patience_frames="
+                       f"{self.curriculum_patience_frames!r}; allowed values: "
+                       f">= 0 (0: never)")
     if self.curriculum != "none" and self.num_workers != 1:
       raise ValueError(f"curriculum={self.curriculum!r} needs num_workers=1 "
                        f"(got {self.num_workers})")

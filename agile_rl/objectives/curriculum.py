@@ -3,7 +3,8 @@
 Beyond the thesis (it trains on the full ranges from the start). Both
 curricula share one promotion rule (`_SuccessCurriculum`): a level is kept
 until the training episodes that ended over the last `window` iterations (at
-least `min_episodes` of them) succeed at the rate `promote_at`.
+least `min_episodes` of them) succeed at the rate `promote_at`, or, with a
+`patience`, for at most that many iterations.
 
 - `GateAngleCurriculum`: only the gate's start angle widens; a gate released
   near the bottom barely swings.
@@ -28,7 +29,7 @@ class _SuccessCurriculum:
   """Share of the simulations in which the drone collides with the gate."""
 
   def __init__(self, start, step, promote_at, window, min_episodes, settle,
-               demote_at=0.0):
+               demote_at=0.0, patience=0):
     if not 0 <= start <= self.final:
       raise ValueError(f"curriculum_start={start!r}; allowed values: "
                        f"[0, {self.final:.4f}]")
@@ -39,13 +40,18 @@ class _SuccessCurriculum:
     if not 0 <= demote_at < promote_at:
       raise ValueError(f"curriculum_demote_at={demote_at!r}; allowed values: "
                        f"[0, curriculum_promote_at={promote_at!r})")
+    if not (isinstance(patience, int) and patience >= 0):
+      raise ValueError(f"curriculum_patience={patience!r}; allowed values: "
+                       "integers >= 0 (0: never)")
     self.level = self.first_level = float(start)
+    self.patience = patience
     self.demote_at = float(demote_at)
     self.step, self.promote_at = float(step), float(promote_at)
     self.window, self.min_episodes = int(window), int(min_episodes)
     self.settle = int(settle)
     self._successes, self._episodes = [], []
     self._settling = 0
+    self._iterations_at_level = 0
 
   @property
   def done(self):
@@ -64,11 +70,16 @@ class _SuccessCurriculum:
 
   def update(self, successes, episodes):
     """Counts one iteration's ended episodes; True when the level changed:
-    up when the window's success rate reaches `promote_at`, down (not below
-    the first level) when it falls under `demote_at`, so a level that the
-    policy has forgotten is practised again."""
+    up when the window's success rate reaches `promote_at` or the level has
+    been kept for `patience` iterations (a plateau below `promote_at` would
+    otherwise hold the run there to the end of its budget: run 7b), down (not
+    below the first level) when it falls under `demote_at`, so a level that
+    the policy has forgotten is practised again."""
     if self.done:
       return False
+    self._iterations_at_level += 1
+    if self.patience and self._iterations_at_level >= self.patience:
+      return self._change_level(self.level + self.step)
     if self._settling > 0:  # episodes begun at the last level still end
       self._settling -= 1
       return False
@@ -78,20 +89,24 @@ class _SuccessCurriculum:
     if total < self.min_episodes:
       return False
     if succeeded >= self.promote_at * total:
-      level = min(self.final, self.level + self.step)
-    elif (succeeded < self.demote_at * total and self.level > self.first_level
-          and len(self._episodes) == self.window):  # a whole window to demote
-      level = max(self.first_level, self.level - self.step)
-    else:
-      return False
+      return self._change_level(self.level + self.step)
+    if (succeeded < self.demote_at * total and self.level > self.first_level
+        and len(self._episodes) == self.window):  # a whole window to demote
+      return self._change_level(self.level - self.step)
+    return False
+
+  def _change_level(self, level):
+    level = min(self.final, max(self.first_level, level))
     self.level = round(level, 9)  # ten steps of 0.1 make 1.0, not 0.9999...
     self._successes, self._episodes = [], []  # measure the new level afresh
     self._settling = self.settle
+    self._iterations_at_level = 0
     return True
 
   def state_dict(self):
     return {"level": self.level, "successes": list(self._successes),
-            "episodes": list(self._episodes), "settling": self._settling}
+            "episodes": list(self._episodes), "settling": self._settling,
+            "iterations_at_level": self._iterations_at_level}
 
   def load_state_dict(self, state):
     # "bound": checkpoints written before the level was named so
@@ -99,6 +114,7 @@ class _SuccessCurriculum:
     self._successes = list(state["successes"])
     self._episodes = list(state["episodes"])
     self._settling = int(state.get("settling", 0))
+    self._iterations_at_level = int(state.get("iterations_at_level", 0))
 
 
 class GateAngleCurriculum(_SuccessCurriculum):
@@ -117,17 +133,20 @@ class GateAngleCurriculum(_SuccessCurriculum):
       iterations, 700 / horizon, counts only the new level's).
     demote_at: success rate below which a whole window demotes by `step`
       (not below `start`); 0: never.
+    patience: iterations after which a level promotes whatever its success
+      rate (counted from the promotion, settling included); 0: never.
   """
 
   def __init__(self, ranges="train", start=0.1, step=0.15, promote_at=0.8,
-               window=10, min_episodes=200, settle=0, demote_at=0.0):
+               window=10, min_episodes=200, settle=0, demote_at=0.0,
+               patience=0):
     self.base = start_ranges(ranges)
     self.final = float(self.base.gate_angle[1])
     if start == 0:
       raise ValueError(f"curriculum_start={start!r}; allowed values: "
                        f"(0, {self.final:.4f}]")
     super().__init__(start, step, promote_at, window, min_episodes, settle,
-                     demote_at)
+                     demote_at, patience)
 
   @property
   def gate_angle_bound(self):
@@ -153,7 +172,7 @@ class StartCurriculum(_SuccessCurriculum):
   Args:
     ranges: the preset ("train", "test" or a `StartRanges`) of level 1.
     start, step: first level and its increment (fractions of the preset).
-    promote_at, window, min_episodes, settle, demote_at: as
+    promote_at, window, min_episodes, settle, demote_at, patience: as
       `GateAngleCurriculum`.
     ghost_gate: at the first level the gate does not collide with the drone
       (`BatchedGateEnv.set_gate_collisions`): the straight flight through the
@@ -168,7 +187,7 @@ class StartCurriculum(_SuccessCurriculum):
 
   def __init__(self, ranges="train", start=0.0, step=0.1, promote_at=0.6,
                window=10, min_episodes=200, settle=0, ghost_gate=False,
-               ghost_widening=False, demote_at=0.0):
+               ghost_widening=False, demote_at=0.0, patience=0):
     if ghost_gate and ghost_widening:
       raise ValueError("curriculum_ghost_gate and curriculum_ghost_widening "
                        "exclude each other; allowed: one of them")
@@ -177,7 +196,7 @@ class StartCurriculum(_SuccessCurriculum):
     self.ghost_widening = bool(ghost_widening)
     self.final = 2.0 if self.ghost_widening else 1.0
     super().__init__(start, step, promote_at, window, min_episodes, settle,
-                     demote_at)
+                     demote_at, patience)
 
   @property
   def gate_solid_fraction(self):
