@@ -32,7 +32,12 @@ with these changes, each measured in docs/learning.md (runs 2b-6b):
   ranges. At the first level the gate does not collide (a "ghost gate",
   `--curriculum-ghost-gate`), so the flight through the ring is learned before
   a wobbly policy learns that the ring's surroundings end episodes. The
-  periodic evaluation always uses the full ranges and a solid gate;
+  periodic evaluation always uses the full ranges and a solid gate. A level
+  is kept for at most 8 M env steps (`--curriculum-patience-frames`): with
+  seed 1 the 40 % was not reached at level 0.8 for the last 40 M steps (run
+  7b, 27.9 % success), with the patience the full ranges came at 34.9 M
+  (run 8a, 43.4 %; seed 0, run 7a, was measured without it: one of its
+  promotions would have come 2.3 M steps sooner);
 - fixed observation scales (`--observation-scales fixed`): the running
   statistics of a curriculum run are those of its still-gate start, and clip
   the gate's speed later; with fixed ones every level came three times sooner;
@@ -50,9 +55,9 @@ with these changes, each measured in docs/learning.md (runs 2b-6b):
 
 `GatePassage`, the separate clipping and the privileged critic came in one
 run (3c), fixed scales in the next (3d), value normalisation in 4b, the fast
-rate loop in 6a, the gated target term in 6b, the narrowing passage in 7a; the
-first three are not ablated one by one, and the last two were measured with
-the fast loop only.
+rate loop in 6a, the gated target term in 6b, the narrowing passage in 7a,
+the patience in 8a; the first three are not ablated one by one, and the last
+three were measured with the fast loop only.
 """
 
 from ppo import main
@@ -61,6 +66,7 @@ if __name__ == "__main__":
   main("ppo_sync_plus", reward="sync_through", rate_d_gains=(0.0, 0.0, 0.0),
        curriculum="start_state", curriculum_passage_opening=0.1,
        curriculum_start=0.0, curriculum_step=0.1, curriculum_promote_at=0.4,
+       curriculum_patience_frames=8_000_000,
        curriculum_ghost_gate=True, observation_scales="fixed",
        clip_grad_separately=True, privileged_critic=True, normalize_value=True,
        actor_hidden=(128, 128), critic_hidden=(128, 128))

@@ -96,6 +96,8 @@ def test_sync_plus_recipe_runs_its_curriculum(tmp_path):
   assert state["config"]["normalize_value"]
   assert state["critic"]["module.value_norm.count"] == 1024
   assert state["curriculum"]["level"] == 0.0
+  assert state["config"]["curriculum_patience_frames"] == 8_000_000
+  assert state["curriculum"]["iterations_at_level"] == 2
   scalars = os.path.join(tmp_path, "ppo_sync_plus_s0", "scalars", "train")
   with open(os.path.join(scalars, "curriculum_gate_collides.csv")) as file:
     assert [line.split(",")[1].strip() for line in file] == ["0.0", "0.0"]
@@ -118,6 +120,19 @@ def test_curriculum_narrows_the_passage_opening(tmp_path):
                       "passage_opening.csv")
   with open(path) as file:
     assert [float(line.split(",")[1]) for line in file] == pytest.approx([0.12])
+
+
+def test_curriculum_patience_promotes_without_successes(tmp_path):
+  """--curriculum-patience-frames 600 rounds up to two 512-step iterations:
+  a tiny run, which ends no episode, is promoted at the second and fourth."""
+  result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "2048",
+                      "--curriculum-patience-frames", "600", "--logger", "csv")
+  assert result.returncode == 0, result.stderr[-3000:]
+  path = os.path.join(tmp_path, "ppo_sync_plus_s0", "scalars", "train",
+                      "curriculum_level.csv")
+  with open(path) as file:
+    assert [float(line.split(",")[1]) for line in file] == pytest.approx(
+        [0.0, 0.1, 0.1, 0.2])
 
 
 def test_first_minibatch_kl_is_zero(sync_run):
