@@ -95,7 +95,7 @@ def train(config, resume=None, recipe="ppo"):
         config.ranges, start=config.curriculum_start, step=config.curriculum_step,
         promote_at=config.curriculum_promote_at,
         demote_at=config.curriculum_demote_at,
-        patience=-(-config.curriculum_patience_frames // config.frames_per_batch),
+        patience=int(-(-config.curriculum_patience_frames // config.frames_per_batch)),
         # the episodes that end in the first 700 steps after a promotion
         # began at the previous level: not counted
         settle=-(-MAX_EPISODE_STEPS // config.horizon), **options)
