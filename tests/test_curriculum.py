@@ -173,7 +173,7 @@ def test_patience_promotes_a_level_that_plateaus_below_the_rate():
   resumed.update(20, 100)
   resumed.load_state_dict(state)
   assert [resumed.update(20, 100) for _ in range(2)] == [False, True]
-  with pytest.raises(ValueError, match="curriculum_patience"):
+  with pytest.raises(ValueError, match=r"patience=-1; allowed values: integers >= 0"):
     StartCurriculum(patience=-1)
   from agile_rl.objectives.config import PPOConfig
   with pytest.raises(ValueError, match="curriculum_patience_frames"):

@@ -41,8 +41,8 @@ class _SuccessCurriculum:
       raise ValueError(f"curriculum_demote_at={demote_at!r}; allowed values: "
                        f"[0, curriculum_promote_at={promote_at!r})")
     if not (isinstance(patience, int) and patience >= 0):
-      raise ValueError(f"curriculum_patience={patience!r}; allowed values: "
-                       "integers >= 0 (0: never)")
+      raise ValueError(f"patience={patience!r}; allowed values: integers "
+                       ">= 0 (iterations; 0: never)")
     self.level = self.first_level = float(start)
     self.patience = patience
     self.demote_at = float(demote_at)
