@@ -35,7 +35,7 @@ from agile_rl.objectives.curriculum import CURRICULA
 from agile_rl.objectives.networks import GaussianHead, make_actor_critic
 from agile_rl.objectives.policy import DeterministicPolicy
 from agile_rl.transforms.episode import CRASHED, NOT_PASSED, SUCCESS
-from agile_rl.transforms.rewards import GatePassage
+from agile_rl.transforms.rewards import GatePassage, TargetAfterPassage
 
 
 def parse_args(recipe, argv=None, **defaults):
@@ -100,9 +100,13 @@ def train(config, resume=None, recipe="ppo"):
         # began at the previous level: not counted
         settle=-(-MAX_EPISODE_STEPS // config.horizon), **options)
   passages = find_transforms(env, GatePassage)
+  gated_targets = find_transforms(env, TargetAfterPassage)
   def apply_curriculum():
     env.base_env.set_ranges(curriculum.ranges)
     env.base_env.set_gate_solid_fraction(curriculum.gate_solid_fraction)
+    if config.curriculum_ghost_target:  # the target pulls through a ghost ring
+      for target in gated_targets:
+        target.gated = curriculum.gate_solid_fraction > 0
     if config.curriculum_passage_opening:  # narrows in step with the levels
       first, last = config.passage_opening, config.curriculum_passage_opening
       for passage in passages:

@@ -178,3 +178,17 @@ def test_patience_promotes_a_level_that_plateaus_below_the_rate():
   from agile_rl.objectives.config import PPOConfig
   with pytest.raises(ValueError, match="curriculum_patience_frames"):
     PPOConfig(curriculum="start_state", curriculum_patience_frames=-5)
+
+
+def test_ghost_target_needs_a_ghost_gate_and_the_gated_target():
+  from agile_rl.objectives.config import PPOConfig
+  with pytest.raises(ValueError, match="curriculum_ghost_target=True needs a ghost gate"):
+    PPOConfig(reward="sync_through", curriculum="start_state",
+              curriculum_ghost_target=True)
+  with pytest.raises(ValueError, match="needs a reward with TargetAfterPassage; "
+                                       "allowed: 'sync_through' \\(got reward='sync'\\)"):
+    PPOConfig(reward="sync", curriculum="start_state", curriculum_ghost_gate=True,
+              curriculum_ghost_target=True)
+  assert PPOConfig(reward="sync_through", curriculum="start_state",
+                   curriculum_ghost_gate=True,
+                   curriculum_ghost_target=True).curriculum_ghost_target

@@ -124,15 +124,22 @@ def test_curriculum_narrows_the_passage_opening(tmp_path):
 
 def test_curriculum_patience_promotes_without_successes(tmp_path):
   """--curriculum-patience-frames 600 rounds up to two 512-step iterations:
-  a tiny run, which ends no episode, is promoted at the second and fourth."""
+  a tiny run, which ends no episode, is promoted at the second and fourth.
+  With --curriculum-ghost-target, r_target is paid in the two iterations
+  collected with the ghost gate (level 0) and not in the two after, with the
+  gate solid and no drone through the ring."""
   result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "2048",
-                      "--curriculum-patience-frames", "600", "--logger", "csv")
+                      "--curriculum-patience-frames", "600",
+                      "--curriculum-ghost-target", "true", "--logger", "csv")
   assert result.returncode == 0, result.stderr[-3000:]
-  path = os.path.join(tmp_path, "ppo_sync_plus_s0", "scalars", "train",
-                      "curriculum_level.csv")
-  with open(path) as file:
-    assert [float(line.split(",")[1]) for line in file] == pytest.approx(
-        [0.0, 0.1, 0.1, 0.2])
+  scalars = os.path.join(tmp_path, "ppo_sync_plus_s0", "scalars", "train")
+  def logged(name):
+    with open(os.path.join(scalars, f"{name}.csv")) as file:
+      return [float(line.split(",")[1]) for line in file]
+  assert logged("curriculum_level") == pytest.approx([0.0, 0.1, 0.1, 0.2])
+  target = logged("reward_target_after_passage")
+  assert min(target[:2]) > 0.01 and target[2:] == [0.0, 0.0], target
+  assert logged("reward_passage") == [0.0] * 4
 
 
 def test_first_minibatch_kl_is_zero(sync_run):

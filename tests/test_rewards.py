@@ -6,13 +6,14 @@ import torch
 from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
-from agile_rl.envs import StartRanges, make_env
+from agile_rl.envs import StartRanges, find_transforms, make_env
 from agile_rl.envs.initial_state import TARGET_POSITION
 from agile_rl.evaluation import FlyToPoint
 from agile_rl.transforms.rewards import (GATE_BONUS_PAID_KEY, PASSAGE_OPENING,
                                          GateBonus, GatePassage, GateProgress,
                                          GateVelocityMatch,
-                                         SyncReward, TargetReward, make_reward)
+                                         SyncReward, TargetAfterPassage, TargetReward,
+                                         make_reward)
 from agile_rl.transforms.ctbr import C_MAX
 from agile_rl.objectives.config import PPOConfig
 from agile_rl.envs.crazyflie import GRAVITY
@@ -201,6 +202,26 @@ def test_target_term_is_paid_only_after_passing_through_the_ring(start_y, throug
   assert full.min() > 0  # the faithful term would have paid every step
   if through:
     assert paid[-1] > 2.5  # hovering at the target, level
+  env.close()
+
+
+def test_ungated_target_term_pays_before_the_passage():
+  """`TargetAfterPassage(gated=False)` (a ghost gate's curriculum level) is
+  r_target at every step, beside the ring as well."""
+  ranges = StartRanges(gate_angle=(0.0, 0.0), drone_x=(-1.0, -1.0),
+                       drone_y=(1.5, 1.5), drone_z=(0.0, 0.0))
+  env = make_env(2, reward="sync_through", ranges=ranges, seed=0, training=False)
+  gated, = find_transforms(env, TargetAfterPassage)
+  gated.gated = False
+  policy, target = FlyToPoint(TARGET_POSITION), TargetReward()
+  td = env.reset()
+  for _ in range(60):
+    td, td_next = env.step_and_maybe_reset(policy(td))
+    step = td["next"]
+    assert not step["gate_passage", "paid"].any()
+    torch.testing.assert_close(step["reward_terms", "target_after_passage"],
+                               target.term(td, step).to(torch.float32))
+    td = td_next
   env.close()
 
 

@@ -129,6 +129,12 @@ class PPOConfig:
   """"start_state" only: the gate does not collide at any level up to the
   full ranges; then it turns solid in a growing share of the simulations,
   curriculum_step more at each promotion."""
+  curriculum_ghost_target: bool = False
+  """Reward "sync_through" with a ghost gate only: while the gate collides in
+  no simulation, r_target is paid at every step, not only after the passage
+  (`TargetAfterPassage.gated`): on the gate's axis the way to the target is
+  the way through the ring centre, so the target pulls the drone through it
+  before the gating makes the passage what the target's stream costs."""
   curriculum_passage_opening: float = 0.0
   """The `GatePassage` opening [m] at the curriculum's last level; from
   passage_opening at the first level it narrows in step with the levels
@@ -190,6 +196,18 @@ class PPOConfig:
     if self.curriculum_ghost_gate and self.curriculum_ghost_widening:
       raise ValueError("curriculum_ghost_gate=True and curriculum_ghost_widening"
                        "=True exclude each other; allowed: one of them")
+    if self.curriculum_ghost_target:
+      from agile_rl.transforms.rewards import TargetAfterPassage
+      if not (self.curriculum_ghost_gate or self.curriculum_ghost_widening):
+        raise ValueError("curriculum_ghost_target=True needs a ghost gate: "
+                         "curriculum_ghost_gate=True or "
+                         "curriculum_ghost_widening=True")
+      if TargetAfterPassage not in REWARDS[self.reward]:
+        gated = [repr(name) for name, terms in REWARDS.items()
+                 if TargetAfterPassage in terms]
+        raise ValueError("curriculum_ghost_target=True needs a reward with "
+                         f"TargetAfterPassage; allowed: {', '.join(gated)} "
+                         f"(got reward={self.reward!r})")
     if not 0 <= self.curriculum_demote_at < self.curriculum_promote_at:
       raise ValueError(f"curriculum_demote_at={self.curriculum_demote_at!r}; "
                        f"allowed values: [0, curriculum_promote_at="

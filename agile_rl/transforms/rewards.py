@@ -310,10 +310,20 @@ class TargetAfterPassage(TargetReward):
 
   name = "target_after_passage"
 
+  def __init__(self, target_position=TARGET_POSITION, gated=True):
+    super().__init__(target_position)
+    self.gated = bool(gated)
+    """False: r_target is paid at every step, as `TargetReward` (a
+    curriculum sets it while the gate is a ghost, `PPOConfig.
+    curriculum_ghost_target`)."""
+
   def term(self, tensordict, next_tensordict):
+    r_target = super().term(tensordict, next_tensordict)
+    if not self.gated:
+      return r_target
     passed = (next_tensordict.get(GATE_BONUS_PAID_KEY)
               | next_tensordict.get((GatePassage.memory, "paid")))
-    return passed * super().term(tensordict, next_tensordict)
+    return passed * r_target
 
 
 REWARDS = {
