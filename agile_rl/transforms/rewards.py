@@ -306,6 +306,10 @@ class TargetAfterPassage(TargetReward):
   the way around earns the sync terms only (<= 2 a step), and the target's
   stream is what passing through buys. Place it after both one-time terms:
   it reads their memories of the step's end.
+
+  `gated` False pays r_target at every step, as `TargetReward`; a training
+  loop may switch it (`PPOConfig.curriculum_ghost_target`: while the gate is
+  a ghost, the target pulls the drone through the ring).
   """
 
   name = "target_after_passage"
@@ -313,9 +317,6 @@ class TargetAfterPassage(TargetReward):
   def __init__(self, target_position=TARGET_POSITION, gated=True):
     super().__init__(target_position)
     self.gated = bool(gated)
-    """False: r_target is paid at every step, as `TargetReward` (a
-    curriculum sets it while the gate is a ghost, `PPOConfig.
-    curriculum_ghost_target`)."""
 
   def term(self, tensordict, next_tensordict):
     r_target = super().term(tensordict, next_tensordict)
