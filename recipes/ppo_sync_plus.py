@@ -32,7 +32,13 @@ with these changes, each measured in docs/learning.md (runs 2b-6b):
   ranges. At the first level the gate does not collide (a "ghost gate",
   `--curriculum-ghost-gate`), so the flight through the ring is learned before
   a wobbly policy learns that the ring's surroundings end episodes. The
-  periodic evaluation always uses the full ranges and a solid gate. A level
+  periodic evaluation always uses the full ranges and a solid gate. While the
+  gate is a ghost, r_target is paid at every step (`--curriculum-ghost-target`):
+  on the gate's axis the target pulls the drone through the ring centre; with
+  it gated, seed 2's first level stopped the drone 0.88 m before the ring and
+  never promoted (run 9a: 0 % success; with the ghost target, run 9c, level 0
+  promoted at 1.0 M and the best evaluation reached 48.7 %; seeds 0 and 1
+  were measured without it). A level
   is kept for at most 8 M env steps (`--curriculum-patience-frames`): with
   seed 1 the 40 % was not reached at level 0.8 for the last 40 M steps (run
   7b, 27.9 % success), with the patience the full ranges came at 34.9 M
@@ -56,7 +62,7 @@ with these changes, each measured in docs/learning.md (runs 2b-6b):
 `GatePassage`, the separate clipping and the privileged critic came in one
 run (3c), fixed scales in the next (3d), value normalisation in 4b, the fast
 rate loop in 6a, the gated target term in 6b, the narrowing passage in 7a,
-the patience in 8a; the first three are not ablated one by one, and the last
+the patience in 8a, the ghost target in 9c; the first three are not ablated one by one, and the last
 three were measured with the fast loop only.
 """
 
@@ -67,6 +73,7 @@ if __name__ == "__main__":
        curriculum="start_state", curriculum_passage_opening=0.1,
        curriculum_start=0.0, curriculum_step=0.1, curriculum_promote_at=0.4,
        curriculum_patience_frames=8_000_000,
-       curriculum_ghost_gate=True, observation_scales="fixed",
+       curriculum_ghost_gate=True, curriculum_ghost_target=True,
+       observation_scales="fixed",
        clip_grad_separately=True, privileged_critic=True, normalize_value=True,
        actor_hidden=(128, 128), critic_hidden=(128, 128))

@@ -80,8 +80,8 @@ def test_recipe_smoke_and_resume(recipe, tmp_path, sync_run):
 
 def test_sync_plus_recipe_runs_its_curriculum(tmp_path):
   """ppo_sync_plus's real path: reward sync_through with the fast rate loop,
-  the start curriculum at its first level with the ghost gate and the
-  passage narrowing with its levels (0.205 m at the first), fixed scales,
+  the start curriculum at its first level with the ghost gate (r_target
+  paid before the passage there, so it is logged) and the passage narrowing with its levels (0.205 m at the first), fixed scales,
   separate clipping, the privileged critic and value normalisation, all
   logged and checkpointed."""
   result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "1024")
@@ -97,6 +97,7 @@ def test_sync_plus_recipe_runs_its_curriculum(tmp_path):
   assert state["critic"]["module.value_norm.count"] == 1024
   assert state["curriculum"]["level"] == 0.0
   assert state["config"]["curriculum_patience_frames"] == 8_000_000
+  assert state["config"]["curriculum_ghost_target"]
   assert state["curriculum"]["iterations_at_level"] == 2
   scalars = os.path.join(tmp_path, "ppo_sync_plus_s0", "scalars", "train")
   with open(os.path.join(scalars, "curriculum_gate_collides.csv")) as file:
@@ -106,6 +107,8 @@ def test_sync_plus_recipe_runs_its_curriculum(tmp_path):
   for name in ("reward_progress", "reward_passage", "reward_target_after_passage",
                "grad_norm_actor", "grad_norm_critic"):
     assert os.path.isfile(os.path.join(scalars, f"{name}.csv"))
+  with open(os.path.join(scalars, "reward_target_after_passage.csv")) as file:
+    assert min(float(line.split(",")[1]) for line in file) > 0.01
 
 
 def test_curriculum_narrows_the_passage_opening(tmp_path):
