@@ -35,13 +35,14 @@ with these changes, each measured in docs/learning.md (runs 2b-6b):
   periodic evaluation always uses the full ranges and a solid gate. While the
   gate is a ghost, r_target is paid at every step (`--curriculum-ghost-target`):
   on the gate's axis the target pulls the drone through the ring centre; with
-  it gated, seed 2's first level stopped the drone 0.88 m before the ring and
-  never promoted (run 9a: 0 % success; with the ghost target, run 9c, level 0
-  promoted at 1.0 M and the best evaluation reached 48.7 %; seeds 0 and 1
-  were measured without it). A level
-  is kept for at most 8 M env steps (`--curriculum-patience-frames`): with
-  seed 1 the 40 % was not reached at level 0.8 for the last 40 M steps (run
-  7b, 27.9 % success), with the patience the full ranges came at 34.9 M
+  it gated, seed 2's drone stopped 0.88 m before the ring at the first level
+  (run 9a: 0 % training success there; the patience then moved a policy that
+  had never flown through into the solid gate: 0.08 % at the end; with the
+  ghost target, run 9c, level 0 promoted at 1.0 M and the best evaluation
+  reached 48.7 %; seeds 0 and 1 were measured without it). A level is kept
+  for at most 8 M env steps (`--curriculum-patience-frames`): with seed 1
+  the 40 % was not reached at level 0.8 for the last 40 M steps (run 7b,
+  27.9 % success), with the patience the full ranges came at 34.9 M
   (run 8a, 43.4 %; seed 0, run 7a, was measured without it: one of its
   promotions would have come 2.3 M steps sooner);
 - fixed observation scales (`--observation-scales fixed`): the running
@@ -62,8 +63,8 @@ with these changes, each measured in docs/learning.md (runs 2b-6b):
 `GatePassage`, the separate clipping and the privileged critic came in one
 run (3c), fixed scales in the next (3d), value normalisation in 4b, the fast
 rate loop in 6a, the gated target term in 6b, the narrowing passage in 7a,
-the patience in 8a, the ghost target in 9c; the first three are not ablated one by one, and the last
-three were measured with the fast loop only.
+the patience in 8a, the ghost target in 9c; the first three are not ablated
+one by one, and the last four were measured with the fast loop only.
 """
 
 from ppo import main
