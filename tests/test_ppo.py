@@ -82,8 +82,9 @@ def test_sync_plus_recipe_runs_its_curriculum(tmp_path):
   """ppo_sync_plus's real path: reward sync_through with the fast rate loop,
   the start curriculum at its first level with the ghost gate (r_target
   paid before the passage there, so it is logged) and the passage narrowing
-  with its levels (0.205 m at the first), fixed scales, separate clipping, the privileged critic and value normalisation, all
-  logged and checkpointed."""
+  with its levels (0.205 m at the first), fixed scales, separate clipping,
+  the privileged critic and value normalisation, all logged and
+  checkpointed."""
   result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "1024")
   assert result.returncode == 0, result.stderr[-3000:]
   state = load_checkpoint(os.path.join(tmp_path, "ppo_sync_plus_s0", "checkpoint.pt"))

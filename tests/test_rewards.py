@@ -211,8 +211,8 @@ def test_ungated_target_term_pays_before_the_passage():
   ranges = StartRanges(gate_angle=(0.0, 0.0), drone_x=(-1.0, -1.0),
                        drone_y=(1.5, 1.5), drone_z=(0.0, 0.0))
   env = make_env(2, reward="sync_through", ranges=ranges, seed=0, training=False)
-  gated, = find_transforms(env, TargetAfterPassage)
-  gated.gated = False
+  after_passage, = find_transforms(env, TargetAfterPassage)
+  after_passage.gated = False
   policy, target = FlyToPoint(TARGET_POSITION), TargetReward()
   td = env.reset()
   for _ in range(60):

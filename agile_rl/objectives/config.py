@@ -168,9 +168,12 @@ class PPOConfig:
   """Name of the run; empty: the recipe's name, the reward and the seed."""
 
   def __post_init__(self):
-    from agile_rl.transforms.rewards import PASSAGE_OPENING, REWARDS, GatePassage
+    from agile_rl.transforms.rewards import (PASSAGE_OPENING, REWARDS, GatePassage,
+                                             TargetAfterPassage)
     from agile_rl.envs.initial_state import RANGES
     from agile_rl.objectives.networks import DISTRIBUTIONS
+    def rewards_with(term):  # the reward names whose terms include `term`
+      return ', '.join(repr(name) for name, terms in REWARDS.items() if term in terms)
     choices = {"reward": tuple(REWARDS), "ranges": tuple(RANGES),
                "distribution": DISTRIBUTIONS, "logger": ("wandb", "csv"),
                "curriculum": ("none", "gate_angle", "start_state"),
@@ -197,16 +200,14 @@ class PPOConfig:
       raise ValueError("curriculum_ghost_gate=True and curriculum_ghost_widening"
                        "=True exclude each other; allowed: one of them")
     if self.curriculum_ghost_target:
-      from agile_rl.transforms.rewards import TargetAfterPassage
       if not (self.curriculum_ghost_gate or self.curriculum_ghost_widening):
         raise ValueError("curriculum_ghost_target=True needs a ghost gate: "
                          "curriculum_ghost_gate=True or "
                          "curriculum_ghost_widening=True")
       if TargetAfterPassage not in REWARDS[self.reward]:
-        gated = [repr(name) for name, terms in REWARDS.items()
-                 if TargetAfterPassage in terms]
         raise ValueError("curriculum_ghost_target=True needs a reward with "
-                         f"TargetAfterPassage; allowed: {', '.join(gated)} "
+                         f"TargetAfterPassage; allowed: "
+                         f"{rewards_with(TargetAfterPassage)} "
                          f"(got reward={self.reward!r})")
     if not 0 <= self.curriculum_demote_at < self.curriculum_promote_at:
       raise ValueError(f"curriculum_demote_at={self.curriculum_demote_at!r}; "
@@ -238,11 +239,9 @@ class PPOConfig:
         raise ValueError("curriculum_passage_opening needs a curriculum "
                          "(got curriculum='none')")
       if GatePassage not in REWARDS[self.reward]:
-        with_passage = [repr(name) for name, terms in REWARDS.items()
-                        if GatePassage in terms]
         raise ValueError(
             "curriculum_passage_opening needs a reward with GatePassage; "
-            f"allowed: {', '.join(with_passage)} (got reward={self.reward!r})")
+            f"allowed: {rewards_with(GatePassage)} (got reward={self.reward!r})")
     if len(self.rate_d_gains) != 3 or min(self.rate_d_gains) < 0:
       raise ValueError(f"rate_d_gains={tuple(self.rate_d_gains)!r}; allowed "
                        "values: three gains >= 0 (roll, pitch, yaw)")
