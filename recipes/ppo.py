@@ -82,6 +82,7 @@ def train(config, resume=None, recipe="ppo"):
   env = make_env(config.num_envs, config.num_workers, reward=config.reward,
                  gate_bonus=config.gate_bonus, rate_loop=config.rate_loop,
                  rate_d_gains=config.rate_d_gains,
+                 yaw_rate_max=config.yaw_rate_max,
                  passage_opening=config.passage_opening,
                  ranges=config.ranges, seed=config.seed,
                  staggered_start=config.staggered_start)
@@ -375,7 +376,8 @@ def evaluate(policy, config, trajectories=0):
                         seed=config.seed + 1, reward=config.reward,
                         num_envs=config.eval_episodes, trajectories=trajectories,
                         rate_loop=config.rate_loop, gate_bonus=config.gate_bonus,
-                        rate_d_gains=config.rate_d_gains)
+                        rate_d_gains=config.rate_d_gains,
+                        yaw_rate_max=config.yaw_rate_max)
   summary = summarize(result["episodes"])
   scalars = {f"{name}_rate": summary[name]["rate"]
              for name in ("success", "crashed", "not_passed", "strict_success")}

@@ -185,7 +185,29 @@ def test_check_env_specs_physics_rate_loop():
     env.close()
 
 
+@pytest.mark.parametrize("rate_loop", ["control", "physics"])
+def test_yaw_rate_max_zero_holds_the_heading(rate_loop):
+  """make_env(yaw_rate_max=0): a full yaw command leaves the yaw rate at zero;
+  with SPEC's 3 rad/s the same command turns the drone."""
+  def yaw_rates(yaw_rate_max):
+    env = make_env(2, rate_loop=rate_loop, yaw_rate_max=yaw_rate_max, seed=0)
+    td = env.reset()
+    rates = []
+    for _ in range(30):
+      td["action"] = torch.tensor([[HOVER_A0, 0.0, 0.0, 1.0]] * 2)
+      td = env.step(td)["next"]
+      rates.append(td["drone", "body_rates"][:, 2].numpy().copy())
+    env.close()
+    return np.array(rates)
+  assert np.abs(yaw_rates(0.0)).max() < 1e-3
+  assert (yaw_rates(3.0)[-1] > 2.5).all()
+
+
 def test_bad_controller_arguments():
+  with pytest.raises(ValueError, match=r"yaw_rate_max=-1.0; allowed values: >= 0 rad/s"):
+    make_env(4, yaw_rate_max=-1.0)
+  with pytest.raises(ValueError, match=r"yaw_rate_max=-0.5; allowed values: >= 0 rad/s"):
+    PPOConfig(yaw_rate_max=-0.5)
   with pytest.raises(ValueError, match=r"d_gains=\(1.0, -1.0, 1.0\); allowed values: three gains >= 0"):
     make_env(4, rate_d_gains=(1.0, -1.0, 1.0))
   with pytest.raises(ValueError, match="rate_d_gains=\\(0.0, 0.0\\); allowed values"):

@@ -205,8 +205,8 @@ def test_evaluate_recipe_and_plots_from_a_tiny_run(tmp_path):
   # evaluated with the controller it was trained with
   assert saved["metadata"]["rate_d_gains"] == [0.0, 0.5, 0.0]
   assert saved["metadata"]["rate_loop"] == "control"
-  assert controller_options(run / "checkpoint.pt") == {"rate_loop": "control",
-                                                       "rate_d_gains": (0.0, 0.5, 0.0)}
+  assert controller_options(run / "checkpoint.pt") == {
+      "rate_loop": "control", "rate_d_gains": (0.0, 0.5, 0.0), "yaw_rate_max": 3.0}
 
   figures = tmp_path / "figures"
   result = recipe("plots", "--runs", run, "--evaluations", out / "evaluation.json.gz",

@@ -3,7 +3,7 @@
 from torchrl.envs import Compose, TransformedEnv
 
 from agile_rl.envs.factory import make_base_env
-from agile_rl.transforms.ctbr import D_GAINS, CTBRController
+from agile_rl.transforms.ctbr import D_GAINS, OMEGA_MAX, CTBRController
 from agile_rl.transforms.episode import EpisodeStats
 from agile_rl.transforms.observation import GateObservation
 from agile_rl.transforms.rewards import GATE_BONUS, PASSAGE_OPENING, make_reward
@@ -11,7 +11,7 @@ from agile_rl.transforms.rewards import GATE_BONUS, PASSAGE_OPENING, make_reward
 
 def make_env(num_envs, num_workers=1, reward="sync", ranges="train", seed=None,
              training=True, controller=None, rate_loop="control",
-             rate_d_gains=D_GAINS,
+             rate_d_gains=D_GAINS, yaw_rate_max=OMEGA_MAX[2],
              gate_bonus=GATE_BONUS, passage_opening=PASSAGE_OPENING,
              **base_kwargs):
   """The swinging-gate task as the policy sees it.
@@ -31,6 +31,9 @@ def make_env(num_envs, num_workers=1, reward="sync", ranges="train", seed=None,
     rate_d_gains: D [-] of eq. 3.1 (roll, pitch, yaw) of the default
       controller: SPEC's (1, 1, 1) gives the rate loop time constants of
       (1 + D) / P, 0.08 s for roll and pitch; (0, 0, 0) halves them.
+    yaw_rate_max: yaw-rate setpoint [rad/s, body frame] at |a3| = 1 of the
+      default controller (SPEC's choice: 3); 0 holds the heading: the rate
+      loop keeps the yaw rate at zero whatever the policy's a3.
 
   Returns:
     ``TransformedEnv(make_base_env(...), Compose(CTBRController,
@@ -41,8 +44,12 @@ def make_env(num_envs, num_workers=1, reward="sync", ranges="train", seed=None,
   """
   # bad names fail here, before any env is built
   rewards = make_reward(reward, gate_bonus, passage_opening)
-  controller = controller or CTBRController(rate_loop=rate_loop,
-                                            d_gains=rate_d_gains)
+  if not yaw_rate_max >= 0:
+    raise ValueError(f"yaw_rate_max={yaw_rate_max!r}; allowed values: >= 0 rad/s "
+                     "(0 holds the heading)")
+  controller = controller or CTBRController(
+      rate_loop=rate_loop, d_gains=rate_d_gains,
+      omega_max=(*OMEGA_MAX[:2], yaw_rate_max))
   if controller.rate_loop == "physics":
     base_kwargs["rate_law"] = controller.law
   base = make_base_env(num_envs, num_workers, ranges=ranges, seed=seed,

@@ -14,7 +14,7 @@ from torchrl.envs.utils import ExplorationType, RandomPolicy, set_exploration_ty
 from agile_rl.envs import make_env
 from agile_rl.envs.initial_state import TARGET_POSITION, start_ranges
 from agile_rl.envs.termination import MAX_EPISODE_STEPS, crash_cause
-from agile_rl.transforms.ctbr import D_GAINS
+from agile_rl.transforms.ctbr import D_GAINS, OMEGA_MAX
 from agile_rl.transforms.episode import CRASHED
 from agile_rl.transforms.rewards import GATE_BONUS, gate_plane_crossing, make_reward
 
@@ -57,7 +57,8 @@ TRAJECTORY_FIELDS = {
 
 def run_episodes(policy, episodes, ranges="train", seed=0, reward="sync",
                  num_envs=1024, trajectories=0, rate_loop="control",
-                 gate_bonus=GATE_BONUS, rate_d_gains=D_GAINS):
+                 gate_bonus=GATE_BONUS, rate_d_gains=D_GAINS,
+                 yaw_rate_max=OMEGA_MAX[2]):
   """Runs `episodes` deterministic episodes of `policy` and records each.
 
   Args:
@@ -71,8 +72,8 @@ def run_episodes(policy, episodes, ranges="train", seed=0, reward="sync",
     num_envs: simulations stepped side by side (at most `episodes`).
     trajectories: record the whole path of this many episodes (the first
       episode of the first simulations), for figures and videos.
-    rate_loop, rate_d_gains: the CTBR rate loop and its D gains, as in
-      `make_env`: those the policy was trained with.
+    rate_loop, rate_d_gains, yaw_rate_max: the CTBR rate loop, its D gains
+      and yaw-rate range, as in `make_env`: those the policy was trained with.
     gate_bonus: the gate bonus in the recorded return, as in `make_env`.
 
   Returns:
@@ -91,7 +92,7 @@ def run_episodes(policy, episodes, ranges="train", seed=0, reward="sync",
   torch.manual_seed(seed)
   env = make_env(num_envs, reward=reward, ranges=ranges, seed=seed,
                  training=False, rate_loop=rate_loop, gate_bonus=gate_bonus,
-                 rate_d_gains=rate_d_gains)
+                 rate_d_gains=rate_d_gains, yaw_rate_max=yaw_rate_max)
   if isinstance(policy, str):
     policy = RandomPolicy(env.action_spec)
   target = torch.as_tensor(TARGET_POSITION, dtype=torch.float32)

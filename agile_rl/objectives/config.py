@@ -29,6 +29,11 @@ class PPOConfig:
   """D [-] of the rate law, eq. 3.1 (roll, pitch, yaw): SPEC's 1 gives time
   constants (1 + D) / P of 0.08 s for roll and pitch; 0 halves them, as fast
   as the thesis's printed law (its derivative acts on setpoint changes only)."""
+  yaw_rate_max: float = 3.0
+  """Yaw-rate setpoint [rad/s] at |a3| = 1 (SPEC's choice: 3). 0 holds the
+  heading (beyond the thesis): the rate loop keeps the yaw rate at zero and
+  the policy's a3 does nothing; the drone's collision shape is a sphere, so
+  its heading matters only through the axes the policy's rates act on."""
   ranges: str = "train"
   """Start ranges of training: "train" or "test"."""
   seed: int = 0
@@ -242,6 +247,9 @@ class PPOConfig:
         raise ValueError(
             "curriculum_passage_opening needs a reward with GatePassage; "
             f"allowed: {rewards_with(GatePassage)} (got reward={self.reward!r})")
+    if not self.yaw_rate_max >= 0:
+      raise ValueError(f"yaw_rate_max={self.yaw_rate_max!r}; allowed values: "
+                       ">= 0 rad/s (0 holds the heading)")
     if len(self.rate_d_gains) != 3 or min(self.rate_d_gains) < 0:
       raise ValueError(f"rate_d_gains={tuple(self.rate_d_gains)!r}; allowed "
                        "values: three gains >= 0 (roll, pitch, yaw)")

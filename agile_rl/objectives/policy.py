@@ -13,7 +13,7 @@ from agile_rl.objectives.checkpoint import (FORMAT, load_checkpoint, read_state,
                                             save_checkpoint)
 from agile_rl.objectives.config import PPOConfig
 from agile_rl.objectives.networks import make_actor_critic
-from agile_rl.transforms.ctbr import D_GAINS
+from agile_rl.transforms.ctbr import D_GAINS, OMEGA_MAX
 
 
 class DeterministicPolicy(TensorDictModuleBase):
@@ -79,12 +79,13 @@ def read_policy(path):
 def controller_options(path):
   """The `make_env` / `run_episodes` keyword arguments of the controller a
   policy file or checkpoint was trained with: ``{"rate_loop": ...,
-  "rate_d_gains": (roll, pitch, yaw)}`` (files from before the option:
-  SPEC's, "control" and (1, 1, 1)). A policy flies as trained only with
+  "rate_d_gains": (roll, pitch, yaw), "yaw_rate_max": rad/s}`` (files from
+  before an option: SPEC's, "control", (1, 1, 1) and 3). A policy flies as trained only with
   them: ``make_env(n, **controller_options(path))``."""
   config = read_policy(path)["config"]
   return {"rate_loop": config.get("rate_loop", "control"),
-          "rate_d_gains": tuple(config.get("rate_d_gains", D_GAINS))}
+          "rate_d_gains": tuple(config.get("rate_d_gains", D_GAINS)),
+          "yaw_rate_max": float(config.get("yaw_rate_max", OMEGA_MAX[2]))}
 
 
 def load_policy(path):
