@@ -14,6 +14,7 @@ from agile_rl.envs.initial_state import StartRanges
 from agile_rl.evaluation import (FlyToPoint, load_evaluation, markdown_table,
                                  run_episodes, summarize, wilson_interval,
                                  write_evaluation)
+from agile_rl.evaluation.crossings import first_crossings
 from agile_rl.transforms.episode import CRASHED, NOT_PASSED, SUCCESS
 
 RECIPES = os.path.join(os.path.dirname(__file__), os.pardir, "recipes")
@@ -186,6 +187,43 @@ def test_bad_arguments_are_named():
   assert result.returncode != 0 and "--episodes=0" in result.stderr
   result = recipe("evaluate", "--checkpoint", "missing.pt", "--episodes", "2")
   assert result.returncode != 0 and "missing.pt" in result.stderr
+
+
+def test_first_crossings_interpolates_the_gate_plane():
+  """A path 0.2 m/step in x through the plane x = 2 between steps 1 and 2,
+  drifting in y; a second path that never reaches the plane."""
+  steps = 4
+  drone = np.full((2, steps, 3), np.nan)
+  drone[0] = [[1.5, 0.0, 3.0], [1.9, 0.1, 3.0], [2.1, 0.3, 2.9], [2.3, 0.5, 2.8]]
+  drone[1, :3] = [[0.0, 0.0, 3.0], [0.5, 0.0, 3.0], [1.0, 0.0, 3.0]]  # then ended
+  gate = np.tile([2.0, 0.05, 3.0], (2, steps, 1))
+  quaternion = [np.cos(np.pi / 12), 0.0, 0.0, np.sin(np.pi / 12)]  # heading 30 deg
+  qpos = np.zeros((2, steps, 8))
+  qpos[..., 3:7] = quaternion
+  offsets, headings = first_crossings(
+      {"drone_position": drone, "gate_position": gate, "qpos": qpos})
+  np.testing.assert_allclose(offsets[0], [0.15, -0.05], atol=1e-12)  # halfway
+  np.testing.assert_allclose(headings[0], 30.0, atol=1e-9)
+  assert np.isnan(offsets[1]).all() and np.isnan(headings[1])
+
+
+def test_straight_flight_crosses_a_still_ring_at_its_centre():
+  result = run_episodes(FlyToPoint((4.0, 0.0, 3.0)), 2, ranges=STILL_GATE_IN_LINE,
+                        num_envs=2, trajectories=2)
+  offsets, headings = first_crossings(result["trajectories"])
+  assert np.abs(offsets).max() < 0.02 and np.abs(headings).max() < 1.0
+
+
+def test_crossings_recipe_prints_its_table():
+  result = recipe("crossings", "--checkpoint", os.path.join(RECIPES, os.pardir, "policies",
+                                                          "sync_plus.pt"),
+                  "--gate-angle", 15, "--episodes", 12, "--bins", 2)
+  assert result.returncode == 0, result.stderr[-3000:]
+  rows = [line for line in result.stdout.splitlines() if " … " in line]
+  assert len(rows) == 3  # two bins and all
+  assert sum(int(row.split("|")[2]) for row in rows[:2]) == 12
+  bad = recipe("crossings", "--checkpoint", "x.pt", "--gate-angle", 120)
+  assert bad.returncode != 0 and "--gate-angle=120.0; allowed values: 0 to 90" in bad.stderr
 
 
 def test_evaluate_recipe_and_plots_from_a_tiny_run(tmp_path):
