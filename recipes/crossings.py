@@ -23,6 +23,7 @@ from agile_rl import controller_options, load_policy
 from agile_rl.envs.initial_state import RANGES
 from agile_rl.evaluation import run_episodes
 from agile_rl.evaluation.crossings import first_crossings
+from agile_rl.transforms.episode import CRASHED, NOT_PASSED, SUCCESS
 
 
 def parse_args(argv=None):
@@ -74,21 +75,23 @@ def main(argv=None):
   episodes = result["episodes"]
   offsets, headings = first_crossings(result["trajectories"])
   angle = np.degrees(episodes["start_gate_angle"])
-  outcome = episodes["outcome"]  # 1 success, 2 crashed, 3 not passed
+  outcome = episodes["outcome"]
   print(f"{args.checkpoint}: θ0 in ±{args.gate_angle:g}°, {args.episodes} episodes"
         + (", heading held" if args.hold_heading else ""))
   print("| θ0 [deg] | episodes | success | crashed | not passed | crossing y [m] "
         "| crossing z [m] | heading at crossing [deg] |")
   print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
-  edges = np.linspace(-args.gate_angle, args.gate_angle, args.bins + 1)
-  bins = [(edges[i], edges[i + 1], (angle >= edges[i]) & (angle <= edges[i + 1]))
-          for i in range(args.bins)] if args.gate_angle else [(0.0, 0.0, angle == angle)]
-  if len(bins) > 1:
-    bins.append((-args.gate_angle, args.gate_angle, angle == angle))  # all
+  everything = (-args.gate_angle, args.gate_angle, np.ones(len(angle), dtype=bool))
+  bins = [everything]
+  if args.gate_angle and args.bins > 1:
+    edges = np.linspace(-args.gate_angle, args.gate_angle, args.bins + 1)
+    index = np.clip(np.digitize(angle, edges) - 1, 0, args.bins - 1)  # last bin closed
+    bins = [(edges[i], edges[i + 1], index == i) for i in range(args.bins)] + bins
   with np.errstate(all="ignore"):
     for low, high, chosen in bins:
       count = int(chosen.sum())
-      rates = [100 * np.mean(outcome[chosen] == k) if count else np.nan for k in (1, 2, 3)]
+      rates = [100 * np.mean(outcome[chosen] == k) if count else np.nan
+               for k in (SUCCESS, CRASHED, NOT_PASSED)]
       y, z = (np.nanmedian(offsets[chosen], axis=0) if count else (np.nan, np.nan))
       heading = np.nanmedian(headings[chosen]) if count else np.nan
       print(f"| {low:+.1f} … {high:+.1f} | {count} | {rates[0]:.1f} % | {rates[1]:.1f} % "

@@ -73,7 +73,8 @@ def run_episodes(policy, episodes, ranges="train", seed=0, reward="sync",
     trajectories: record the whole path of this many episodes (the first
       episode of the first simulations), for figures and videos.
     rate_loop, rate_d_gains, yaw_rate_max: the CTBR rate loop, its D gains
-      and yaw-rate range, as in `make_env`: those the policy was trained with.
+      [-] and its yaw-rate setpoint at |a3| = 1 [rad/s], as in `make_env`:
+      those the policy was trained with.
     gate_bonus: the gate bonus in the recorded return, as in `make_env`.
 
   Returns:

@@ -80,8 +80,8 @@ def controller_options(path):
   """The `make_env` / `run_episodes` keyword arguments of the controller a
   policy file or checkpoint was trained with: ``{"rate_loop": ...,
   "rate_d_gains": (roll, pitch, yaw), "yaw_rate_max": rad/s}`` (files from
-  before an option: SPEC's, "control", (1, 1, 1) and 3). A policy flies as trained only with
-  them: ``make_env(n, **controller_options(path))``."""
+  before an option: SPEC's, "control", (1, 1, 1) and 3). A policy flies as
+  trained only with them: ``make_env(n, **controller_options(path))``."""
   config = read_policy(path)["config"]
   return {"rate_loop": config.get("rate_loop", "control"),
           "rate_d_gains": tuple(config.get("rate_d_gains", D_GAINS)),
