@@ -15,6 +15,7 @@ from agile_rl.evaluation import (FlyToPoint, load_evaluation, markdown_table,
                                  run_episodes, summarize, wilson_interval,
                                  write_evaluation)
 from agile_rl.evaluation.crossings import first_crossings
+from agile_rl.evaluation.figures import seeds_on_common_steps
 from agile_rl.transforms.episode import CRASHED, NOT_PASSED, SUCCESS
 
 RECIPES = os.path.join(os.path.dirname(__file__), os.pardir, "recipes")
@@ -224,6 +225,17 @@ def test_crossings_recipe_prints_its_table():
   assert sum(int(row.split("|")[2]) for row in rows[:2]) == 12
   bad = recipe("crossings", "--checkpoint", "x.pt", "--gate-angle", 120)
   assert bad.returncode != 0 and "--gate-angle=120.0; allowed values: 0 to 90" in bad.stderr
+
+
+def test_seed_band_ends_where_the_shortest_seed_stops():
+  finished = (np.array([0.0, 10.0, 20.0, 30.0, 40.0]), np.array([0.0, 0.1, 0.2, 0.3, 0.4]))
+  stopped = (np.array([0.0, 15.0, 25.0]), np.array([0.5, 0.5, 0.9]))
+  steps, values = seeds_on_common_steps([stopped, finished])
+  # the longest seed's steps, cut where the stopped seed ends (25): its last
+  # value is not held over the finished seed's 30 and 40
+  np.testing.assert_array_equal(steps, [0.0, 10.0, 20.0])
+  np.testing.assert_allclose(values[0], [0.5, 0.5, 0.5 + 0.4 * 5 / 10])
+  np.testing.assert_allclose(values[1], [0.0, 0.1, 0.2])
 
 
 def test_evaluate_recipe_and_plots_from_a_tiny_run(tmp_path):

@@ -42,11 +42,22 @@ def read_scalar(run_dir, name):
   return np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
 
 
+def seeds_on_common_steps(series):
+  """[(steps, values) per seed] -> (steps, values [seeds, steps]): every seed
+  interpolated on the longest seed's steps up to the shortest seed's last
+  step, where all seeds have data (no seed extrapolated past its end)."""
+  steps = max((s for s, _ in series), key=lambda s: s[-1])
+  steps = steps[steps <= min(s[-1] for s, _ in series)]
+  return steps, np.stack([np.interp(steps, s, v) for s, v in series])
+
+
 def learning_curves(runs, path, curves=(("eval/success_rate", "evaluation success (deterministic)"),
                                         ("train/episode_return", "training episode return"))):
   """Fig. 4.1. `runs`: {label (a recipe, e.g. "ppo_sync"): [run folders, one
   per seed]}.
-  Mean over seeds (on the first seed's steps) and their min-max band."""
+  Mean over seeds and their min-max band, on the longest seed's steps, up to
+  the shortest seed's last step: a stopped run is not held at its last value.
+  Past that, the longer seeds' own curves go on, thin."""
   figure, axes = plt.subplots(1, len(curves), figsize=(6 * len(curves), 4))
   # other runs (ablations) take the tab10 colours the recipes do not use
   spare = iter([f"tab:{c}" for c in ("purple", "brown", "pink", "gray", "olive",
@@ -55,14 +66,17 @@ def learning_curves(runs, path, curves=(("eval/success_rate", "evaluation succes
   for axis, (name, title) in zip(np.atleast_1d(axes), curves):
     for label, folders in runs.items():
       series = [read_scalar(folder, name) for folder in folders]
-      steps = series[0][0]
-      values = np.stack([np.interp(steps, s, v) for s, v in series])
+      steps, values = seeds_on_common_steps(series)
       colour = colours[label]
-      axis.plot(steps / 1e6, values.mean(0), color=colour,
-                label=f"{label} ({len(folders)} seed{'s' * (len(folders) > 1)})")
+      seeds = f"{len(folders)} seed{'s' * (len(folders) > 1)}"
+      axis.plot(steps / 1e6, values.mean(0), color=colour, label=f"{label} ({seeds})")
       if len(folders) > 1:
         axis.fill_between(steps / 1e6, values.min(0), values.max(0),
                           color=colour, alpha=0.25)
+      for s, v in series:
+        beyond = s >= steps[-1]
+        if beyond.sum() > 1:
+          axis.plot(s[beyond] / 1e6, v[beyond], color=colour, linewidth=0.8, alpha=0.6)
     axis.set_xlabel("env steps [M]")
     axis.set_title(title)
     axis.grid(alpha=0.3)
