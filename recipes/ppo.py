@@ -119,7 +119,8 @@ def train(config, resume=None, recipe="ppo"):
       distribution=config.distribution, initial_log_std=config.initial_log_std,
       privileged_critic=config.privileged_critic,
       observation_scales=config.observation_scales,
-      normalize_value=config.normalize_value)
+      normalize_value=config.normalize_value,
+      mirror_symmetric=config.mirror_symmetric)
   value_norm = critic.module.value_norm  # None without normalize_value
   action_head = next(m for m in actor.modules() if isinstance(m, GaussianHead))
 

@@ -312,3 +312,23 @@ def test_value_normalisation_scales_the_critic_by_the_targets(tmp_path):
   assert state["critic"]["module.value_norm.var"] > 0
   with pytest.raises(ValueError, match="normalize_value"):
     load_checkpoint(checkpoint, PPOConfig(normalize_value=False))
+
+
+def test_mirror_symmetric_run_loads_a_symmetric_policy(tmp_path):
+  """--mirror-symmetric trains and saves networks that `load_policy` rebuilds
+  mirror-symmetric: the policy flies a mirrored state mirrored; a checkpoint
+  without the mirror is another architecture."""
+  from agile_rl.objectives.symmetry import MIRROR_ACTION_SIGNS, MIRROR_OBSERVATION_SIGNS
+  result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "1024",
+                      "--mirror-symmetric", "true", "--logger", "csv")
+  assert result.returncode == 0, result.stderr[-3000:]
+  checkpoint = os.path.join(tmp_path, "ppo_sync_plus_s0", "checkpoint.pt")
+  assert load_checkpoint(checkpoint)["config"]["mirror_symmetric"]
+  policy = load_policy(checkpoint)
+  observation = torch.randn(16, 19, generator=torch.Generator().manual_seed(0))
+  action = policy(TensorDict(observation=observation, batch_size=[16]))["action"]
+  mirrored = policy(TensorDict(observation=observation * torch.tensor(MIRROR_OBSERVATION_SIGNS),
+                               batch_size=[16]))["action"]
+  torch.testing.assert_close(mirrored, action * torch.tensor(MIRROR_ACTION_SIGNS))
+  with pytest.raises(ValueError, match="mirror_symmetric"):
+    load_checkpoint(checkpoint, PPOConfig(mirror_symmetric=False))

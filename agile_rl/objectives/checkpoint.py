@@ -11,7 +11,8 @@ REQUIRED = ("format", "config", "actor", "critic", "optimizer", "iteration",
             "frames", "lr", "torch_rng")
 # Config fields a checkpoint's networks depend on: resuming with others fails.
 ARCHITECTURE = ("actor_hidden", "critic_hidden", "distribution",
-                "normalize_observations", "privileged_critic", "normalize_value")
+                "normalize_observations", "privileged_critic", "normalize_value",
+                "mirror_symmetric")
 
 
 def save_checkpoint(path, state):

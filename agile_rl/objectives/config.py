@@ -64,6 +64,11 @@ class PPOConfig:
   privileged_critic: bool = False
   """Beyond the thesis: the critic also sees the bonus memory and the gate's
   angle and rate (`networks.PRIVILEGED_KEYS`); the actor the observation only."""
+  mirror_symmetric: bool = False
+  """Beyond the thesis: an actor equivariant and a critic invariant under the
+  task's y -> -y mirror (`agile_rl.objectives.symmetry`), each network the
+  average over a state and its mirror image. Learned policies otherwise fly a
+  still ring ~0.1 m to one side of its centre (docs/learning.md, run 11)."""
   distribution: str = "tanh_normal"
   """"tanh_normal" keeps actions in [-1, 1] with exact log-probabilities;
   "normal" is rl-games' Gaussian whose samples the controller clips."""

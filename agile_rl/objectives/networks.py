@@ -6,6 +6,9 @@ from torch import nn
 from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
 from torchrl.modules.distributions import IndependentNormal
 
+from agile_rl.objectives.symmetry import (MIRROR_ACTION_SIGNS,
+                                         MIRROR_OBSERVATION_SIGNS,
+                                         MIRROR_PRIVILEGED_SIGNS)
 from agile_rl.transforms.observation import OBSERVATION_SIZE
 
 ACTION_SIZE = 4
@@ -75,13 +78,30 @@ class RunningNorm(nn.Module):
     return self.mean + torch.sqrt(self.var + self.eps) * x
 
 
+def _with_mirror(x, signs):
+  """x and its mirror image stacked along a new first dimension."""
+  return torch.stack([x, x * signs.to(x.dtype)])
+
+
 class GaussianHead(nn.Module):
   """MLP to the mean of the action distribution; a learned, state-independent
-  log standard deviation gives the scale."""
+  log standard deviation gives the scale.
 
-  def __init__(self, norm, hidden, activation, initial_log_std):
+  ``mirror_symmetric``: the mean is the average of the MLP's action and the
+  mirror image of its action for the mirrored observation (`symmetry`), so
+  the policy is exactly equivariant, pi(M o) = M pi(o): a flight mirrored in
+  y is flown mirrored, and a drone on the gate's axis before a still ring
+  gets no sideways command of the network's own."""
+
+  def __init__(self, norm, hidden, activation, initial_log_std, mirror_symmetric=False):
     super().__init__()
     self.norm = norm
+    self.mirror_symmetric = mirror_symmetric
+    # not in the state dict: constants, and older checkpoints load as they are
+    self.register_buffer("observation_signs", torch.tensor(MIRROR_OBSERVATION_SIGNS),
+                         persistent=False)
+    self.register_buffer("action_signs", torch.tensor(MIRROR_ACTION_SIGNS),
+                         persistent=False)
     self.mlp = MLP(in_features=OBSERVATION_SIZE, out_features=ACTION_SIZE,
                    num_cells=list(hidden), activation_class=activation)
     self.log_std = nn.Parameter(torch.full((ACTION_SIZE,), float(initial_log_std)))
@@ -91,7 +111,11 @@ class GaussianHead(nn.Module):
     nn.init.zeros_(last.bias)
 
   def forward(self, observation):
-    loc = self.mlp(self.norm(observation))
+    if self.mirror_symmetric:
+      loc, mirrored = self.mlp(self.norm(_with_mirror(observation, self.observation_signs)))
+      loc = 0.5 * (loc + mirrored * self.action_signs.to(loc.dtype))
+    else:
+      loc = self.mlp(self.norm(observation))
     scale = self.log_std.exp().expand_as(loc)
     return loc, scale
 
@@ -101,19 +125,32 @@ class CriticBody(nn.Module):
   the MLP outputs the value in units of the running statistics of the value
   targets, V = mean + std · mlp(x): the returns (hundreds here) are then
   of order 1 at the last layer, where Adam's steps of ~lr would otherwise
-  take thousands of steps to reach them."""
+  take thousands of steps to reach them. ``mirror_symmetric``: the value is
+  the average over the state and its mirror image, V(M s) = V(s)."""
 
-  def __init__(self, norm, hidden, activation, extra_features=0, value_norm=None):
+  def __init__(self, norm, hidden, activation, extra_features=0, value_norm=None,
+               mirror_symmetric=False):
     super().__init__()
     self.norm = norm
     self.value_norm = value_norm
+    self.mirror_symmetric = mirror_symmetric
+    signs = MIRROR_OBSERVATION_SIGNS + MIRROR_PRIVILEGED_SIGNS[:extra_features]
+    self.register_buffer("feature_signs", torch.tensor(signs), persistent=False)
     self.mlp = MLP(in_features=OBSERVATION_SIZE + extra_features, out_features=1,
                    num_cells=list(hidden), activation_class=activation)
 
   def forward(self, observation, *privileged):
     # the privileged inputs are of order 1 already: not normalised
     features = [self.norm(observation)] + [x.to(observation.dtype) for x in privileged]
-    value = self.mlp(torch.cat(features, dim=-1))
+    features = torch.cat(features, dim=-1)
+    if self.mirror_symmetric:
+      # the mirror of the raw observation, normalised like it
+      mirrored = [self.norm(observation * self.feature_signs[:OBSERVATION_SIZE])]
+      mirrored += [x.to(observation.dtype) * sign for x, sign in
+                   zip(privileged, self.feature_signs[OBSERVATION_SIZE:])]
+      value = self.mlp(torch.stack([features, torch.cat(mirrored, dim=-1)])).mean(0)
+    else:
+      value = self.mlp(features)
     if self.value_norm is not None:
       value = self.value_norm.denormalize(value)
     return value
@@ -130,7 +167,8 @@ between two nearby states at the ring), the gate's hinge angle [rad] and rate
 def make_actor_critic(actor_hidden=(256, 256, 128), critic_hidden=(256, 256, 128),
                       activation=nn.ELU, distribution="tanh_normal",
                       initial_log_std=-0.5, privileged_critic=False,
-                      observation_scales="running", normalize_value=False):
+                      observation_scales="running", normalize_value=False,
+                      mirror_symmetric=False):
   """(actor, critic, observation norm).
 
   The actor maps ``"observation"`` to ``"action"`` in [-1, 1]^4 and its
@@ -149,7 +187,9 @@ def make_actor_critic(actor_hidden=(256, 256, 128), critic_hidden=(256, 256, 128
   loads without knowing which. ``normalize_value``: the critic outputs its
   value through a `RunningNorm` of the value targets (``critic.module.value_norm``,
   updated by the trainer; see `CriticBody`); ``"state_value"`` stays in
-  reward units either way.
+  reward units either way. ``mirror_symmetric``: the actor equivariant and
+  the critic invariant under the task's y -> -y mirror (`symmetry`; beyond
+  the thesis), by averaging each network over a state and its mirror image.
   """
   if distribution not in DISTRIBUTIONS:
     raise ValueError(f"distribution={distribution!r}; allowed values: "
@@ -161,7 +201,7 @@ def make_actor_critic(actor_hidden=(256, 256, 128), critic_hidden=(256, 256, 128
   if observation_scales == "fixed":
     norm.freeze(FIXED_OBSERVATION_MEAN, FIXED_OBSERVATION_STD)
   head = TensorDictModule(GaussianHead(norm, actor_hidden, activation,
-                                       initial_log_std),
+                                       initial_log_std, mirror_symmetric),
                           in_keys=["observation"], out_keys=["loc", "scale"])
   if distribution == "tanh_normal":
     dist_class, dist_kwargs = TanhNormal, {"low": -1.0, "high": 1.0}
@@ -174,6 +214,6 @@ def make_actor_critic(actor_hidden=(256, 256, 128), critic_hidden=(256, 256, 128
   extra = PRIVILEGED_KEYS if privileged_critic else ()
   value_norm = RunningNorm(1, clip=float("inf")) if normalize_value else None
   critic = ValueOperator(CriticBody(norm, critic_hidden, activation, len(extra),
-                                    value_norm),
+                                    value_norm, mirror_symmetric),
                          in_keys=["observation", *extra])
   return actor, critic, norm

@@ -40,7 +40,8 @@ def config_from_dict(values):
 def build_actor(config):
   actor, _, _ = make_actor_critic(config.actor_hidden, config.critic_hidden,
                                   distribution=config.distribution,
-                                  initial_log_std=config.initial_log_std)
+                                  initial_log_std=config.initial_log_std,
+                                  mirror_symmetric=config.mirror_symmetric)
   return actor
 
 
