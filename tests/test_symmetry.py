@@ -1,7 +1,6 @@
 """The task's y -> -y mirror: the sign vectors against mirrored flights in the
 real physics, and the mirror-symmetric networks against them."""
 
-import numpy as np
 import pytest
 import torch
 from tensordict import TensorDict
