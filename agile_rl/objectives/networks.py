@@ -140,17 +140,15 @@ class CriticBody(nn.Module):
                    num_cells=list(hidden), activation_class=activation)
 
   def forward(self, observation, *privileged):
-    # the privileged inputs are of order 1 already: not normalised
-    features = [self.norm(observation)] + [x.to(observation.dtype) for x in privileged]
-    features = torch.cat(features, dim=-1)
+    state = torch.cat([observation] + [x.to(observation.dtype) for x in privileged], dim=-1)
     if self.mirror_symmetric:
-      # the mirror of the raw observation, normalised like it
-      mirrored = [self.norm(observation * self.feature_signs[:OBSERVATION_SIZE])]
-      mirrored += [x.to(observation.dtype) * sign for x, sign in
-                   zip(privileged, self.feature_signs[OBSERVATION_SIZE:])]
-      value = self.mlp(torch.stack([features, torch.cat(mirrored, dim=-1)])).mean(0)
-    else:
-      value = self.mlp(features)
+      state = _with_mirror(state, self.feature_signs)
+    observation, privileged = state.split(
+        [OBSERVATION_SIZE, state.shape[-1] - OBSERVATION_SIZE], dim=-1)
+    # the privileged inputs are of order 1 already: not normalised
+    value = self.mlp(torch.cat([self.norm(observation), privileged], dim=-1))
+    if self.mirror_symmetric:
+      value = value.mean(0)
     if self.value_norm is not None:
       value = self.value_norm.denormalize(value)
     return value
