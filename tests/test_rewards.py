@@ -156,7 +156,8 @@ def test_gate_bonus_once_per_episode_and_per_env_on_partial_reset(num_workers):
 
 
 @pytest.mark.parametrize("reward", ["target", "sparse", "sync", "sync_progress",
-                                    "sync_passage", "sync_velocity", "sync_through"])
+                                    "sync_passage", "sync_velocity", "sync_through",
+                                    "sync_through_hover"])
 @pytest.mark.parametrize("num_workers", [1, 2])
 def test_check_env_specs_make_env(reward, num_workers):
   env = make_env(4, num_workers, reward=reward, seed=0)
@@ -169,37 +170,52 @@ def test_check_env_specs_make_env(reward, num_workers):
       "sync_velocity": {"target", "gate", "sync", "progress", "passage",
                         "velocity_match"},
       "sync_through": {"gate", "sync", "progress", "passage",
-                       "target_after_passage"}}[reward]
+                       "target_after_passage"},
+      "sync_through_hover": {"gate", "progress", "passage", "sync_until_passage",
+                             "target_after_passage"}}[reward]
   env.close()
 
 
+@pytest.mark.parametrize("reward", ["sync_through", "sync_through_hover"])
 @pytest.mark.parametrize("start_y, through", [(0.0, True), (1.5, False)])
-def test_target_term_is_paid_only_after_passing_through_the_ring(start_y, through):
+def test_target_term_is_paid_only_after_passing_through_the_ring(start_y, through, reward):
   """Flown straight at the target past a still ring: through its centre
   (start on its axis) or beside it (start 1.5 m to the side, crossing the
   plane 0.6 m off the centre). "sync_through" pays r_target from the
-  passage (or the bonus sphere) on, and never without one."""
+  passage (or the bonus sphere) on, and never without one;
+  "sync_through_hover" pays the sync terms until then, and not after
+  ("sync_through": throughout)."""
   ranges = StartRanges(gate_angle=(0.0, 0.0), drone_x=(-1.0, -1.0),
                        drone_y=(start_y, start_y), drone_z=(0.0, 0.0))
-  env = make_env(2, reward="sync_through", ranges=ranges, seed=0, training=False)
+  env = make_env(2, reward=reward, ranges=ranges, seed=0, training=False)
   policy = FlyToPoint(TARGET_POSITION)
-  target = TargetReward()
+  target, sync = TargetReward(), SyncReward()
+  sync_key = {"sync_through": "sync", "sync_through_hover": "sync_until_passage"}[reward]
   td = env.reset()
-  paid, passed, full = [], [], []
+  paid, passed, full, paid_sync, full_sync = [], [], [], [], []
   for _ in range(300):
     td, td_next = env.step_and_maybe_reset(policy(td))
     step = td["next"]
     paid.append(step["reward_terms", "target_after_passage"][0].item())
+    paid_sync.append(step["reward_terms", sync_key][0].item())
     passed.append(step["gate_passage", "paid"][0].item()
                   or step[GATE_BONUS_PAID_KEY][0].item())
     assert not step["done"].any()
     full.append(target.term(td, step)[0].item())
+    full_sync.append(sync.term(td, step)[0].item())
     td = td_next
-  paid, passed, full = map(np.array, (paid, passed, full))
+  paid, passed, full, paid_sync, full_sync = map(
+      np.array, (paid, passed, full, paid_sync, full_sync))
   assert passed.any() == through
   np.testing.assert_allclose(paid[~passed], 0.0)
   np.testing.assert_allclose(paid[passed], full[passed], rtol=1e-5)
   assert full.min() > 0  # the faithful term would have paid every step
+  np.testing.assert_allclose(paid_sync[~passed], full_sync[~passed], rtol=1e-5)
+  if reward == "sync_through":
+    np.testing.assert_allclose(paid_sync[passed], full_sync[passed], rtol=1e-5)
+  else:
+    np.testing.assert_allclose(paid_sync[passed], 0.0)
+  assert full_sync.min() > 0.5  # the faithful terms would have paid every step
   if through:
     assert paid[-1] > 2.5  # hovering at the target, level
   env.close()

@@ -12,9 +12,10 @@ class PPOConfig:
   """Reward function: "target", "sparse" or "sync" (thesis section 3.3), or
   "sync_progress" (sync plus an approach term), "sync_passage" (that plus a
   graded term for a safe passage), "sync_velocity" (that plus a
-  potential for matching the ring's sideways velocity) or "sync_through"
-  ("sync_passage" with r_target paid only after passing through the ring),
-  all beyond the thesis."""
+  potential for matching the ring's sideways velocity), "sync_through"
+  ("sync_passage" with r_target paid only after passing through the ring) or
+  "sync_through_hover" ("sync_through" with the sync terms paid only before
+  the passage), all beyond the thesis."""
   gate_bonus: float = 100.0
   """The one-time gate bonus (thesis: 100, two orders of magnitude above a
   step's terms)."""

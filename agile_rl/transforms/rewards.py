@@ -295,6 +295,13 @@ class GateVelocityMatch(PotentialUntilBonus):
     return torch.linalg.vector_norm(mismatch[..., 1:], dim=-1, keepdim=True)
 
 
+def passed_through(next_tensordict):
+  """True (..., 1) once the drone has passed through the ring this episode:
+  `GateBonus` or `GatePassage` paid by the step's end."""
+  return (next_tensordict.get(GATE_BONUS_PAID_KEY)
+          | next_tensordict.get((GatePassage.memory, "paid")))
+
+
 class TargetAfterPassage(TargetReward):
   """r_target (eq. 3.2-3.5) paid only from the step the drone has passed
   through the ring (`GateBonus` or `GatePassage` paid this episode), 0
@@ -322,9 +329,23 @@ class TargetAfterPassage(TargetReward):
     r_target = super().term(tensordict, next_tensordict)
     if not self.gated:
       return r_target
-    passed = (next_tensordict.get(GATE_BONUS_PAID_KEY)
-              | next_tensordict.get((GatePassage.memory, "paid")))
-    return passed * r_target
+    return passed_through(next_tensordict) * r_target
+
+
+class SyncUntilPassage(SyncReward):
+  """r_sync (eq. 3.9-3.10) until the drone has passed through the ring
+  (`GateBonus` or `GatePassage` paid this episode), 0 from that step on.
+  Beyond the thesis (reward "sync_through_hover"), its own suggestion
+  (section 4.3): its sync policy, at the target, "continues to minimize its
+  misalignment with the gate center" and does not hover steadily; without
+  the term after the passage only r_target is left to fly for. Place it
+  after both one-time terms: it reads their memories of the step's end."""
+
+  name = "sync_until_passage"
+
+  def term(self, tensordict, next_tensordict):
+    r_sync = super().term(tensordict, next_tensordict)
+    return (~passed_through(next_tensordict)) * r_sync
 
 
 REWARDS = {
@@ -338,6 +359,8 @@ REWARDS = {
                       GateVelocityMatch),
     "sync_through": (GateBonus, SyncReward, GateProgress, GatePassage,
                      TargetAfterPassage),
+    "sync_through_hover": (GateBonus, GateProgress, GatePassage, SyncUntilPassage,
+                           TargetAfterPassage),
 }
 
 
@@ -345,9 +368,10 @@ def make_reward(name, gate_bonus=GATE_BONUS, passage_opening=PASSAGE_OPENING):
   """The reward function `name` as a `Compose` of its terms: the thesis's
   "target", "sparse" or "sync", or beyond the thesis "sync_progress" (sync +
   `GateProgress`), "sync_passage" (sync_progress + `GatePassage`) and
-  "sync_velocity" (sync_passage + `GateVelocityMatch`) and "sync_through"
+  "sync_velocity" (sync_passage + `GateVelocityMatch`), "sync_through"
   (sync_passage with r_target only after passing through the ring,
-  `TargetAfterPassage`); `gate_bonus` is the
+  `TargetAfterPassage`) and "sync_through_hover" (sync_through with the
+  sync terms only before it, `SyncUntilPassage`); `gate_bonus` is the
   one-time bonus of `GateBonus` (the thesis's 100), `passage_opening` [m] the
   miss distance at which `GatePassage` pays nothing (default: where the drone
   touches the ring; the bonus sphere's 0.1 m asks for more precision)."""
