@@ -120,7 +120,7 @@ def train(config, resume=None, recipe="ppo"):
       privileged_critic=config.privileged_critic,
       observation_scales=config.observation_scales,
       normalize_value=config.normalize_value,
-      mirror_symmetric=config.mirror_symmetric)
+      mirror_symmetric=config.mirror_symmetric, hidden_dtype=config.hidden_dtype)
   value_norm = critic.module.value_norm  # None without normalize_value
   action_head = next(m for m in actor.modules() if isinstance(m, GaussianHead))
 

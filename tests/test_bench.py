@@ -23,7 +23,9 @@ FIGURES = {
             "c_raw_batch_steps_per_s", "d_make_env_sync_steps_per_s"],
     "collect": ["random_steps_per_s", "thesis_steps_per_s", "small_steps_per_s"],
     "update": ["ppo_sync_update_samples_per_s", "ppo_sync_plus_update_samples_per_s",
-               "ppo_sync_update_share", "ppo_sync_plus_update_share"],
+               "ppo_sync_update_share", "ppo_sync_plus_update_share",
+               "ppo_sync_bf16_update_samples_per_s", "ppo_sync_bf16_over_float32",
+               "ppo_sync_plus_bf16_over_float32"],
     "train": ["frames_budget"],
 }
 

@@ -332,3 +332,58 @@ def test_mirror_symmetric_run_loads_a_symmetric_policy(tmp_path):
   torch.testing.assert_close(mirrored, action * torch.tensor(MIRROR_ACTION_SIGNS))
   with pytest.raises(ValueError, match="mirror_symmetric"):
     load_checkpoint(checkpoint, PPOConfig(mirror_symmetric=False))
+
+
+def test_bfloat16_hidden_layers_match_float32_and_do_not_depend_on_the_batch():
+  """The thesis's trained [256, 256, 128] actor (`policies/sync.pt`) with its
+  hidden layers in bfloat16: its mean actions within 0.05 of float32's, in
+  float32, and each row's the same whether computed alone, in chunks or
+  shuffled, so the log-probabilities of collection and update agree (the
+  update's first KL is 0)."""
+  import dataclasses
+  from agile_rl.objectives.networks import GaussianHead
+  from agile_rl.objectives.policy import build_actor, config_from_dict
+  state = read_policy(os.path.join(os.path.dirname(RECIPES), "policies", "sync.pt"))
+  config = config_from_dict(state["config"])
+  heads = []
+  for dtype in ("float32", "bfloat16"):
+    actor = build_actor(dataclasses.replace(config, hidden_dtype=dtype))
+    actor.load_state_dict(state["actor"])
+    heads.append(next(m for m in actor.modules() if isinstance(m, GaussianHead)))
+  norm = heads[0].norm
+  generator = torch.Generator().manual_seed(0)
+  observation = norm.mean + norm.var.sqrt() * torch.randn(4096, 19, generator=generator)
+  with torch.no_grad():
+    exact, rounded = (head(observation)[0] for head in heads)
+    chunked = torch.cat([heads[1](part)[0] for part in observation.split(500)])
+    order = torch.randperm(4096, generator=generator)
+    shuffled = heads[1](observation[order])[0]
+  assert rounded.dtype == torch.float32
+  assert 0 < (rounded - exact).abs().max() < 0.05  # rounded, not recomputed in float32
+  assert torch.equal(chunked, rounded)
+  assert torch.equal(shuffled, rounded[order])
+  with pytest.raises(ValueError, match="hidden_dtype='float16'; allowed values: 'float32', 'bfloat16'"):
+    PPOConfig(hidden_dtype="float16")
+
+
+def test_bfloat16_run_loads_a_bfloat16_policy(tmp_path):
+  """--hidden-dtype bfloat16 trains (its first minibatch's KL 0: collection
+  and update compute the same log-probabilities) and saves a policy that
+  `load_policy` rebuilds in bfloat16; resuming in float32 is refused."""
+  result = run_recipe("ppo_sync", tmp_path, "--total-frames", "1024",
+                      "--hidden-dtype", "bfloat16", "--logger", "csv")
+  assert result.returncode == 0, result.stderr[-3000:]
+  folder = os.path.join(tmp_path, "ppo_sync_s0")
+  checkpoint = os.path.join(folder, "checkpoint.pt")
+  assert load_checkpoint(checkpoint)["config"]["hidden_dtype"] == "bfloat16"
+  with open(os.path.join(folder, "scalars", "train", "kl_first_minibatch.csv")) as file:
+    first_kl = [float(line.split(",")[1]) for line in file if line.strip()]
+  assert first_kl and max(abs(kl) for kl in first_kl) < 1e-6
+  policy = load_policy(checkpoint)
+  heads = [m for m in policy.modules() if hasattr(m, "hidden_dtype")]
+  assert heads and all(head.hidden_dtype == "bfloat16" for head in heads)
+  observation = torch.randn(16, 19, generator=torch.Generator().manual_seed(0))
+  action = policy(TensorDict(observation=observation, batch_size=[16]))["action"]
+  assert action.dtype == torch.float32 and action.abs().max() <= 1
+  with pytest.raises(ValueError, match="hidden_dtype"):
+    load_checkpoint(checkpoint, PPOConfig(hidden_dtype="float32"))

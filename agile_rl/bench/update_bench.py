@@ -5,11 +5,13 @@ and critic, PPOConfig's minibatches) and `recipes/ppo_sync_plus.py` ([128,
 128], privileged critic) for --iterations iterations with a csv logger and
 no evaluation, and reads the recipes' own per-iteration timing
 (``train/env_steps_per_s``, ``train/update_share``), so what is measured is
-the training loop users run, not a copy of it. The first iteration of each
-run (allocations, first reset) is dropped. Samples per second of the update
-count every sample of every epoch: epochs x batch / update seconds. Rounds
-alternate the two recipes; figures are medians over rounds, the ratio
-plus / sync the median of the per-round ratios.
+the training loop users run, not a copy of it. Each recipe also runs with
+``--hidden-dtype bfloat16`` (hidden layers in bfloat16, `networks.run_mlp`).
+The first iteration of each run (allocations, first reset) is dropped.
+Samples per second of the update count every sample of every epoch: epochs x
+batch / update seconds. Rounds alternate the four runs; figures are medians
+over rounds, the ratios (plus / sync, bfloat16 / float32 of each recipe)
+medians of the per-round ratios.
 """
 
 import os
@@ -21,6 +23,11 @@ from agile_rl.bench.recipe_runs import check_recipe, read_scalars, run_recipe
 from agile_rl.objectives.config import PPOConfig
 
 RECIPES = ("ppo_sync", "ppo_sync_plus")
+# name in the JSON -> (recipe, extra flags)
+VARIANTS = {"ppo_sync": ("ppo_sync", []),
+            "ppo_sync_bf16": ("ppo_sync", ["--hidden-dtype", "bfloat16"]),
+            "ppo_sync_plus": ("ppo_sync_plus", []),
+            "ppo_sync_plus_bf16": ("ppo_sync_plus", ["--hidden-dtype", "bfloat16"])}
 
 
 def add_arguments(parser):
@@ -33,13 +40,14 @@ def add_arguments(parser):
                       help="alternating rounds of the two recipes")
 
 
-def _update_times(recipe, args, run_dir):
+def _update_times(variant, args, run_dir):
   """One short training run; returns per-iteration (update s, iteration s)."""
+  recipe, flags = VARIANTS[variant]
   batch = args.num_envs * args.horizon
   folder = run_recipe(recipe, ["--num-envs", args.num_envs, "--horizon", args.horizon,
                                "--minibatch-size", args.minibatch_size,
                                "--total-frames", batch * args.iterations,
-                               "--eval-every", 0], run_dir, recipe)
+                               "--eval-every", 0, *flags], run_dir, variant)
   column = lambda name: np.array([v for _, v in read_scalars(folder, "train", name)])
   share = column("update_share")[1:]
   iteration = batch / column("env_steps_per_s")[1:]
@@ -53,20 +61,22 @@ def run(args):
     raise SystemExit(f"--iterations={args.iterations}; allowed values: integers >= 2")
   batch = args.num_envs * args.horizon
   epochs = PPOConfig.epochs
-  samples, shares = {r: [] for r in RECIPES}, {r: [] for r in RECIPES}
+  samples, shares = {v: [] for v in VARIANTS}, {v: [] for v in VARIANTS}
   with tempfile.TemporaryDirectory() as tmp:
     for round_ in range(args.rounds):
-      for recipe in RECIPES:
-        update, iteration = _update_times(recipe, args, os.path.join(tmp, str(round_)))
-        samples[recipe].append(epochs * batch / np.median(update))
-        shares[recipe].append(float(np.median(update / iteration)))
+      for variant in VARIANTS:
+        update, iteration = _update_times(variant, args, os.path.join(tmp, str(round_)))
+        samples[variant].append(epochs * batch / np.median(update))
+        shares[variant].append(float(np.median(update / iteration)))
   result = {"benchmark": "update", "cpus": os.cpu_count(), "num_envs": args.num_envs,
             "horizon": args.horizon, "minibatch_size": args.minibatch_size,
             "epochs": epochs, "iterations": args.iterations, "rounds": args.rounds,
             "target_update_share": 0.5}
+  for variant in VARIANTS:
+    result[f"{variant}_update_samples_per_s"] = round(float(np.median(samples[variant])))
+    result[f"{variant}_update_share"] = round(float(np.median(shares[variant])), 3)
+  ratio = lambda a, b: round(float(np.median(np.array(samples[a]) / np.array(samples[b]))), 2)
+  result["plus_over_sync"] = ratio("ppo_sync_plus", "ppo_sync")
   for recipe in RECIPES:
-    result[f"{recipe}_update_samples_per_s"] = round(float(np.median(samples[recipe])))
-    result[f"{recipe}_update_share"] = round(float(np.median(shares[recipe])), 3)
-  result["plus_over_sync"] = round(float(np.median(
-      np.array(samples["ppo_sync_plus"]) / np.array(samples["ppo_sync"]))), 2)
+    result[f"{recipe}_bf16_over_float32"] = ratio(f"{recipe}_bf16", recipe)
   return result

@@ -12,7 +12,7 @@ REQUIRED = ("format", "config", "actor", "critic", "optimizer", "iteration",
 # Config fields a checkpoint's networks depend on: resuming with others fails.
 ARCHITECTURE = ("actor_hidden", "critic_hidden", "distribution",
                 "normalize_observations", "privileged_critic", "normalize_value",
-                "mirror_symmetric")
+                "mirror_symmetric", "hidden_dtype")
 
 
 def save_checkpoint(path, state):

@@ -70,6 +70,12 @@ class PPOConfig:
   task's y -> -y mirror (`agile_rl.objectives.symmetry`), each network the
   average over a state and its mirror image. Learned policies otherwise fly a
   still ring ~0.1 m to one side of its centre (docs/learning.md, run 11)."""
+  hidden_dtype: str = "float32"
+  """Precision of the hidden layers of both networks: "float32" (the thesis's
+  trainer), or "bfloat16" (CPU autocast; input normalisation and output
+  layers stay float32, `networks.run_mlp`): on CPUs with AMX or AVX512-BF16
+  the update of the thesis's [256, 256, 128] networks runs ~2.5x faster,
+  [128, 128] ~1.2x (`python -m agile_rl.bench update`)."""
   distribution: str = "tanh_normal"
   """"tanh_normal" keeps actions in [-1, 1] with exact log-probabilities;
   "normal" is rl-games' Gaussian whose samples the controller clips."""
@@ -182,14 +188,15 @@ class PPOConfig:
     from agile_rl.transforms.rewards import (PASSAGE_OPENING, REWARDS, GatePassage,
                                              TargetAfterPassage)
     from agile_rl.envs.initial_state import RANGES
-    from agile_rl.objectives.networks import DISTRIBUTIONS
+    from agile_rl.objectives.networks import DISTRIBUTIONS, HIDDEN_DTYPES
     def rewards_with(term):  # the reward names whose terms include `term`
       return ', '.join(repr(name) for name, terms in REWARDS.items() if term in terms)
     choices = {"reward": tuple(REWARDS), "ranges": tuple(RANGES),
                "distribution": DISTRIBUTIONS, "logger": ("wandb", "csv"),
                "curriculum": ("none", "gate_angle", "start_state"),
                "rate_loop": ("control", "physics"),
-               "observation_scales": ("running", "fixed")}
+               "observation_scales": ("running", "fixed"),
+               "hidden_dtype": HIDDEN_DTYPES}
     for name, allowed in choices.items():
       if getattr(self, name) not in allowed:
         raise ValueError(f"{name}={getattr(self, name)!r}; allowed values: "

@@ -41,7 +41,8 @@ def build_actor(config):
   actor, _, _ = make_actor_critic(config.actor_hidden, config.critic_hidden,
                                   distribution=config.distribution,
                                   initial_log_std=config.initial_log_std,
-                                  mirror_symmetric=config.mirror_symmetric)
+                                  mirror_symmetric=config.mirror_symmetric,
+                                  hidden_dtype=config.hidden_dtype)
   return actor
 
 
