@@ -73,9 +73,9 @@ class PPOConfig:
   hidden_dtype: str = "float32"
   """Precision of the hidden layers of both networks: "float32" (the thesis's
   trainer), or "bfloat16" (CPU autocast; input normalisation and output
-  layers stay float32, `networks.run_mlp`): on CPUs with AMX or AVX512-BF16
-  the update of the thesis's [256, 256, 128] networks runs ~2.5x faster,
-  [128, 128] ~1.2x (`python -m agile_rl.bench update`)."""
+  layers stay float32, `networks.run_mlp`): on this CPU (AMX) the update of
+  ppo_sync ran 1.4x and of ppo_sync_plus 2.5x as fast (`python -m
+  agile_rl.bench update`, README); off until a run shows learning unchanged."""
   distribution: str = "tanh_normal"
   """"tanh_normal" keeps actions in [-1, 1] with exact log-probabilities;
   "normal" is rl-games' Gaussian whose samples the controller clips."""

@@ -81,9 +81,10 @@ class RunningNorm(nn.Module):
 
 def run_mlp(mlp, x, hidden_dtype="float32"):
   """`mlp`(x) in float32, or with its hidden layers in bfloat16 (CPU
-  autocast; on CPUs with AMX or AVX512-BF16 the thesis's [256, 256, 128]
-  trains ~2.5x faster) and its output layer in float32 on float32 features,
-  so that actions and values are not rounded to bfloat16's 8 bits."""
+  autocast: faster matrix products on CPUs with AMX or AVX512-BF16) and its
+  output layer in float32 on float32 features, so that actions and values
+  are not rounded to bfloat16's 8 bits. Each row's result does not depend on
+  the batch it is computed in (tests/test_ppo.py)."""
   if hidden_dtype == "float32":
     return mlp(x)
   *hidden, output = mlp
