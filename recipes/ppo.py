@@ -77,6 +77,11 @@ def train(config, resume=None, recipe="ppo"):
   os.makedirs(run_dir, exist_ok=True)
   torch.manual_seed(config.seed)
   np.random.seed(config.seed)
+  # Subnormal floats (|x| < 1.2e-38) take the CPU's slow path: in the first
+  # iterations they made the float32 update of ppo_sync_plus with
+  # --mirror-symmetric true 1.8x slower (3.3 s against 1.8 s an iteration).
+  # Flushing them to zero changes no value above 1.2e-38.
+  torch.set_flush_denormal(True)
 
   # --- envs and networks -----------------------------------------------------
   env = make_env(config.num_envs, config.num_workers, reward=config.reward,

@@ -73,9 +73,10 @@ class PPOConfig:
   hidden_dtype: str = "float32"
   """Precision of the hidden layers of both networks: "float32" (the thesis's
   trainer), or "bfloat16" (CPU autocast; input normalisation and output
-  layers stay float32, `networks.run_mlp`): on this CPU (AMX) the update of
-  ppo_sync ran 1.4x and of ppo_sync_plus 2.5x as fast (`python -m
-  agile_rl.bench update`, README); off until a run shows learning unchanged."""
+  layers stay float32, `networks.run_mlp`): on this CPU (AMX), with
+  float32's subnormals flushed, the update of ppo_sync ran 1.9x and of
+  ppo_sync_plus 1.3x as fast (`python -m agile_rl.bench update`, README);
+  off until a run shows learning unchanged."""
   distribution: str = "tanh_normal"
   """"tanh_normal" keeps actions in [-1, 1] with exact log-probabilities;
   "normal" is rl-games' Gaussian whose samples the controller clips."""
