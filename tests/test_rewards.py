@@ -10,9 +10,10 @@ from agile_rl.envs import StartRanges, find_transforms, make_env
 from agile_rl.envs.initial_state import TARGET_POSITION
 from agile_rl.evaluation import FlyToPoint
 from agile_rl.transforms.rewards import (GATE_BONUS_PAID_KEY, PASSAGE_OPENING,
-                                         GateBonus, GatePassage, GateProgress,
-                                         GateVelocityMatch,
-                                         SyncReward, TargetAfterPassage, TargetReward,
+                                         SYNC_MAX, GateBonus, GatePassage,
+                                         GateProgress, GateVelocityMatch,
+                                         SyncHeldAfterPassage, SyncReward,
+                                         TargetAfterPassage, TargetReward,
                                          make_reward)
 from agile_rl.transforms.ctbr import C_MAX
 from agile_rl.objectives.config import PPOConfig
@@ -52,6 +53,17 @@ def test_sync_term():
   assert SyncReward().term(None, td).item() == pytest.approx(0.5 + 1.0)
   td = state([0, 0.5, 1], gate=(2, -0.5, 3))
   assert SyncReward().term(None, td).item() == pytest.approx(0.5 + 0.2)
+
+
+def test_sync_held_after_passage_pays_the_maximum_once_passed():
+  """Out of line with the ring (r_sync 1.5): that before the passage, 2 after."""
+  held = SyncHeldAfterPassage()
+  td = state([0, 0, 3], gate=(2, 1, 3))
+  for passed_by_bonus, passed_by_passage, expected in [
+      (False, False, 1.5), (True, False, SYNC_MAX), (False, True, SYNC_MAX)]:
+    td.set(GATE_BONUS_PAID_KEY, torch.full((1, 1), passed_by_bonus))
+    td.set((GatePassage.memory, "paid"), torch.full((1, 1), passed_by_passage))
+    assert held.term(None, td).item() == pytest.approx(expected)
 
 
 def test_gate_bonus_term_pays_once():
@@ -157,7 +169,7 @@ def test_gate_bonus_once_per_episode_and_per_env_on_partial_reset(num_workers):
 
 @pytest.mark.parametrize("reward", ["target", "sparse", "sync", "sync_progress",
                                     "sync_passage", "sync_velocity", "sync_through",
-                                    "sync_through_hover"])
+                                    "sync_through_hover", "sync_through_held"])
 @pytest.mark.parametrize("num_workers", [1, 2])
 def test_check_env_specs_make_env(reward, num_workers):
   env = make_env(4, num_workers, reward=reward, seed=0)
@@ -172,25 +184,29 @@ def test_check_env_specs_make_env(reward, num_workers):
       "sync_through": {"gate", "sync", "progress", "passage",
                        "target_after_passage"},
       "sync_through_hover": {"gate", "progress", "passage", "sync_until_passage",
-                             "target_after_passage"}}[reward]
+                             "target_after_passage"},
+      "sync_through_held": {"gate", "progress", "passage", "sync_held_after_passage",
+                            "target_after_passage"}}[reward]
   env.close()
 
 
-@pytest.mark.parametrize("reward", ["sync_through", "sync_through_hover"])
+@pytest.mark.parametrize("reward", ["sync_through", "sync_through_hover",
+                                    "sync_through_held"])
 @pytest.mark.parametrize("start_y, through", [(0.0, True), (1.5, False)])
 def test_target_term_is_paid_only_after_passing_through_the_ring(start_y, through, reward):
   """Flown straight at the target past a still ring: through its centre
   (start on its axis) or beside it (start 1.5 m to the side, crossing the
   plane 0.6 m off the centre). "sync_through" pays r_target from the
   passage (or the bonus sphere) on, and never without one;
-  "sync_through_hover" pays the sync terms until then, and not after
-  ("sync_through": throughout)."""
+  "sync_through_hover" pays the sync terms until then, and not after,
+  "sync_through_held" their maximum after ("sync_through": throughout)."""
   ranges = StartRanges(gate_angle=(0.0, 0.0), drone_x=(-1.0, -1.0),
                        drone_y=(start_y, start_y), drone_z=(0.0, 0.0))
   env = make_env(2, reward=reward, ranges=ranges, seed=0, training=False)
   policy = FlyToPoint(TARGET_POSITION)
   target, sync = TargetReward(), SyncReward()
-  sync_key = {"sync_through": "sync", "sync_through_hover": "sync_until_passage"}[reward]
+  sync_key = {"sync_through": "sync", "sync_through_hover": "sync_until_passage",
+              "sync_through_held": "sync_held_after_passage"}[reward]
   td = env.reset()
   paid, passed, full, paid_sync, full_sync = [], [], [], [], []
   for _ in range(300):
@@ -213,8 +229,10 @@ def test_target_term_is_paid_only_after_passing_through_the_ring(start_y, throug
   np.testing.assert_allclose(paid_sync[~passed], full_sync[~passed], rtol=1e-5)
   if reward == "sync_through":
     np.testing.assert_allclose(paid_sync[passed], full_sync[passed], rtol=1e-5)
-  else:
+  elif reward == "sync_through_hover":
     np.testing.assert_allclose(paid_sync[passed], 0.0)
+  else:
+    np.testing.assert_allclose(paid_sync[passed], SYNC_MAX)
   assert full_sync.min() > 0.5  # the faithful terms would have paid every step
   if through:
     assert paid[-1] > 2.5  # hovering at the target, level

@@ -21,7 +21,8 @@ def make_env(num_envs, num_workers=1, reward="sync", ranges="train", seed=None,
       `make_base_env`.
     reward: the thesis's reward function, "target", "sparse" or "sync"
       (or "sync_progress", "sync_passage", "sync_velocity", "sync_through",
-      "sync_through_hover", beyond the thesis; see `make_reward`).
+      "sync_through_hover", "sync_through_held", beyond the thesis; see
+      `make_reward`).
     gate_bonus: the one-time gate bonus (the thesis's 100).
     passage_opening: miss distance [m] at which `GatePassage` pays nothing
       (rewards with that term only; see `make_reward`).

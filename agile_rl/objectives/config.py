@@ -15,7 +15,8 @@ class PPOConfig:
   potential for matching the ring's sideways velocity), "sync_through"
   ("sync_passage" with r_target paid only after passing through the ring) or
   "sync_through_hover" ("sync_through" with the sync terms paid only before
-  the passage), all beyond the thesis."""
+  the passage) or "sync_through_held" ("sync_through" with the sync terms at
+  their maximum after the passage), all beyond the thesis."""
   gate_bonus: float = 100.0
   """The one-time gate bonus (thesis: 100, two orders of magnitude above a
   step's terms)."""

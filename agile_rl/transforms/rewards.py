@@ -348,6 +348,28 @@ class SyncUntilPassage(SyncReward):
     return (~passed_through(next_tensordict)) * r_sync
 
 
+SYNC_MAX = 2.0
+"""r_sync's largest value: both of its terms 1, the drone in line with the ring."""
+
+
+class SyncHeldAfterPassage(SyncReward):
+  """r_sync (eq. 3.9-3.10) until the drone has passed through the ring
+  (`GateBonus` or `GatePassage` paid this episode), its maximum `SYNC_MAX`
+  from that step on. Beyond the thesis (reward "sync_through_held"): like
+  `SyncUntilPassage` it stops pulling the hovering drone after the swinging
+  ring, but a passage still buys what "sync_through" pays for it (r_target
+  and the sync terms' ~2 a step until the episode ends), where switching the
+  terms off takes ~2 a step of that price away. Place it after both
+  one-time terms: it reads their memories of the step's end."""
+
+  name = "sync_held_after_passage"
+
+  def term(self, tensordict, next_tensordict):
+    r_sync = super().term(tensordict, next_tensordict)
+    return torch.where(passed_through(next_tensordict),
+                       torch.full_like(r_sync, SYNC_MAX), r_sync)
+
+
 REWARDS = {
     "target": (TargetReward,),
     "sparse": (TargetReward, GateBonus),
@@ -361,6 +383,8 @@ REWARDS = {
                      TargetAfterPassage),
     "sync_through_hover": (GateBonus, GateProgress, GatePassage, SyncUntilPassage,
                            TargetAfterPassage),
+    "sync_through_held": (GateBonus, GateProgress, GatePassage, SyncHeldAfterPassage,
+                          TargetAfterPassage),
 }
 
 
@@ -371,7 +395,9 @@ def make_reward(name, gate_bonus=GATE_BONUS, passage_opening=PASSAGE_OPENING):
   "sync_velocity" (sync_passage + `GateVelocityMatch`), "sync_through"
   (sync_passage with r_target only after passing through the ring,
   `TargetAfterPassage`) and "sync_through_hover" (sync_through with the
-  sync terms only before it, `SyncUntilPassage`); `gate_bonus` is the
+  sync terms only before it, `SyncUntilPassage`) and "sync_through_held"
+  (sync_through with the sync terms at their maximum after it,
+  `SyncHeldAfterPassage`); `gate_bonus` is the
   one-time bonus of `GateBonus` (the thesis's 100), `passage_opening` [m] the
   miss distance at which `GatePassage` pays nothing (default: where the drone
   touches the ring; the bonus sphere's 0.1 m asks for more precision)."""
