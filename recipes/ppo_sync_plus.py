@@ -58,12 +58,23 @@ with these changes, each measured in docs/learning.md (runs 2b-6b):
   critic predicts in units of the value targets' running statistics (run 4b:
   the first run past level 0.3, best evaluation 23 % against 3d's 13 %);
 - [128, 128] networks: twice the steps per second of the thesis's
-  [256, 256, 128] here, and enough for the hover (SPEC section 9).
+  [256, 256, 128] here, and enough for the hover (SPEC section 9);
+- networks symmetric under the task's y -> -y mirror (`--mirror-symmetric`,
+  `agile_rl/objectives/symmetry.py`): an equivariant actor and an invariant
+  critic, each the average over a state and its mirror image. Without it
+  the still ring is crossed ~0.1 m to one side of its centre (run 11); with
+  it, two of three seeds did better at equal settings (seed 2: 77.7 % at
+  36 M, run 13b, against 9c's 30.7 % / 48.7 % best; seed 0: 32.3 % at 40 M
+  under a fixed level schedule, run 12c, against 10.4 %), seed 1 worse
+  (run 12b against 11a under the fixed schedule; 35.1 % with these defaults,
+  run 15a, against 8a's 43.4 % without the ghost target); ~1.3x the wall
+  time (76.5 min for the budget, run 15a).
 
 `GatePassage`, the separate clipping and the privileged critic came in one
 run (3c), fixed scales in the next (3d), value normalisation in 4b, the fast
 rate loop in 6a, the gated target term in 6b, the narrowing passage in 7a,
-the patience in 8a, the ghost target in 9c; the first three are not ablated
+the patience in 8a, the ghost target in 9c, the mirror in 12b-15a (the
+default since session 15); the first three are not ablated
 one by one, and the last four were measured with the fast loop only.
 """
 
@@ -77,4 +88,4 @@ if __name__ == "__main__":
        curriculum_ghost_gate=True, curriculum_ghost_target=True,
        observation_scales="fixed",
        clip_grad_separately=True, privileged_critic=True, normalize_value=True,
-       actor_hidden=(128, 128), critic_hidden=(128, 128))
+       actor_hidden=(128, 128), critic_hidden=(128, 128), mirror_symmetric=True)

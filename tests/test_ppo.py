@@ -83,8 +83,8 @@ def test_sync_plus_recipe_runs_its_curriculum(tmp_path):
   the start curriculum at its first level with the ghost gate (r_target
   paid before the passage there, so it is logged) and the passage narrowing
   with its levels (0.205 m at the first), fixed scales, separate clipping,
-  the privileged critic and value normalisation, all logged and
-  checkpointed."""
+  the privileged critic, value normalisation and the mirror-symmetric
+  networks, all logged and checkpointed."""
   result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "1024")
   assert result.returncode == 0, result.stderr[-3000:]
   state = load_checkpoint(os.path.join(tmp_path, "ppo_sync_plus_s0", "checkpoint.pt"))
@@ -94,7 +94,7 @@ def test_sync_plus_recipe_runs_its_curriculum(tmp_path):
   assert state["config"]["curriculum_passage_opening"] == 0.1
   assert state["config"]["observation_scales"] == "fixed"
   assert state["config"]["clip_grad_separately"] and state["config"]["privileged_critic"]
-  assert state["config"]["normalize_value"]
+  assert state["config"]["normalize_value"] and state["config"]["mirror_symmetric"]
   assert state["critic"]["module.value_norm.count"] == 1024
   assert state["curriculum"]["level"] == 0.0
   assert state["config"]["curriculum_patience_frames"] == 8_000_000
