@@ -186,7 +186,8 @@ def test_ghost_target_needs_a_ghost_gate_and_the_gated_target():
     PPOConfig(reward="sync_through", curriculum="start_state",
               curriculum_ghost_target=True)
   with pytest.raises(ValueError, match="needs a reward with TargetAfterPassage; "
-                                       "allowed: 'sync_through', 'sync_through_hover' \\(got reward='sync'\\)"):
+                                       "allowed: 'sync_through', 'sync_through_hover', 'sync_through_held' "
+                                       "\\(got reward='sync'\\)"):
     PPOConfig(reward="sync", curriculum="start_state", curriculum_ghost_gate=True,
               curriculum_ghost_target=True)
   assert PPOConfig(reward="sync_through", curriculum="start_state",
