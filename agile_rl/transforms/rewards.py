@@ -366,8 +366,7 @@ class SyncHeldAfterPassage(SyncReward):
 
   def term(self, tensordict, next_tensordict):
     r_sync = super().term(tensordict, next_tensordict)
-    return torch.where(passed_through(next_tensordict),
-                       torch.full_like(r_sync, SYNC_MAX), r_sync)
+    return r_sync.masked_fill(passed_through(next_tensordict), SYNC_MAX)
 
 
 REWARDS = {
