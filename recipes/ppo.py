@@ -270,10 +270,11 @@ def train(config, resume=None, recipe="ppo"):
           losses["critic"].append(out["loss_critic"].item())
       kl = float(np.mean(kls))
       # rl-games' adaptive learning rate
-      if config.kl_target > 0:
-        if kl > 2 * config.kl_target:
+      kl_target = config.kl_target_at(frames)
+      if kl_target > 0:
+        if kl > 2 * kl_target:
           lr = max(lr / 1.5, 1e-6)
-        elif kl < config.kl_target / 2:
+        elif kl < kl_target / 2:
           lr = min(lr * 1.5, 1e-2)
         for group in optimizer.param_groups:
           group["lr"] = lr
@@ -293,6 +294,7 @@ def train(config, resume=None, recipe="ppo"):
           "train/env_steps_per_s": batch.numel() / (updated - start),
           "train/update_share": (updated - collected) / (updated - start),
           "train/kl": kl, "train/kl_first_minibatch": kls[0],
+          "train/kl_target": kl_target,
           "train/lr": lr, "train/loss_objective": float(np.mean(losses["objective"])),
           "train/loss_critic": float(np.mean(losses["critic"])),  # reward units²
           "train/grad_norm_actor": float(np.mean(grad_norms["actor"])),

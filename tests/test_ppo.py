@@ -387,3 +387,40 @@ def test_bfloat16_run_loads_a_bfloat16_policy(tmp_path):
   assert action.dtype == torch.float32 and action.abs().max() <= 1
   with pytest.raises(ValueError, match="hidden_dtype"):
     load_checkpoint(checkpoint, PPOConfig(hidden_dtype="float32"))
+
+
+def test_kl_target_falls_geometrically_to_its_final_value():
+  config = PPOConfig(total_frames=1000, kl_target=0.008, kl_target_final=0.002,
+                     kl_decay_start=0.5)
+  assert config.kl_target_at(0) == config.kl_target_at(500) == 0.008
+  assert config.kl_target_at(750) == pytest.approx(0.004)  # the geometric mean
+  assert config.kl_target_at(1000) == config.kl_target_at(2000) == pytest.approx(0.002)
+  assert PPOConfig(kl_target_final=0.0).kl_target_at(10**9) == PPOConfig().kl_target
+  with pytest.raises(ValueError, match=r"kl_target_final=0.01; allowed values: "
+                     r"0 \(off\) or \(0, kl_target=0.008\]"):
+    PPOConfig(kl_target_final=0.01)
+  with pytest.raises(ValueError, match=r"kl_decay_start=1.0; allowed values: \[0, 1\)"):
+    PPOConfig(kl_decay_start=1.0)
+
+
+def test_recipe_adapts_the_learning_rate_to_the_scheduled_kl_target(tmp_path):
+  result = run_recipe("ppo_sync", tmp_path, "--total-frames", "2048",
+                      "--kl-target-final", "0.001", "--kl-decay-start", "0",
+                      "--logger", "csv")
+  assert result.returncode == 0, result.stderr[-3000:]
+  folder = os.path.join(tmp_path, "ppo_sync_s0", "scalars", "train")
+  def column(name):
+    with open(os.path.join(folder, f"{name}.csv")) as file:
+      return [[float(x) for x in line.split(",")] for line in file if line.strip()]
+  targets = column("kl_target")
+  config = PPOConfig(total_frames=2048, kl_target_final=0.001, kl_decay_start=0)
+  assert [t for _, t in targets] == pytest.approx(
+      [config.kl_target_at(frames) for frames, _ in targets])
+  assert targets[0][1] > targets[-1][1] == pytest.approx(0.001)
+  # rl-games' rule against each iteration's own target
+  lrs, kls = column("lr"), column("kl")
+  for (_, lr_before), (_, lr), (_, kl), (_, target) in zip(
+      [[0, 1e-3]] + lrs[:-1], lrs, kls, targets):
+    expected = (lr_before / 1.5 if kl > 2 * target else
+                lr_before * 1.5 if kl < target / 2 else lr_before)
+    assert lr == pytest.approx(min(max(expected, 1e-6), 1e-2))

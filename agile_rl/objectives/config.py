@@ -105,6 +105,14 @@ class PPOConfig:
   kl_target: float = 0.008
   """rl-games' adaptive schedule: the rate divides by 1.5 when an iteration's
   KL exceeds twice this and multiplies by 1.5 below half of it; 0 keeps it fixed."""
+  kl_target_final: float = 0.0
+  """Beyond the thesis: the KL target at the end of the budget; from
+  kl_decay_start on it falls geometrically from kl_target to this, so that the
+  late updates take smaller steps (15b's evaluations swung between 60 and 86 %
+  at a constant target, docs/learning.md). 0: kl_target throughout."""
+  kl_decay_start: float = 0.5
+  """Fraction of total_frames at which kl_target starts falling to
+  kl_target_final."""
   max_grad_norm: float = 1.0
   """Gradient clipping: guards the first iterations, when advantages are large."""
   clip_grad_separately: bool = False
@@ -268,6 +276,13 @@ class PPOConfig:
     if len(self.rate_d_gains) != 3 or min(self.rate_d_gains) < 0:
       raise ValueError(f"rate_d_gains={tuple(self.rate_d_gains)!r}; allowed "
                        "values: three gains >= 0 (roll, pitch, yaw)")
+    if self.kl_target_final < 0 or (self.kl_target_final > 0 and not
+                                    self.kl_target_final <= self.kl_target):
+      raise ValueError(f"kl_target_final={self.kl_target_final!r}; allowed "
+                       f"values: 0 (off) or (0, kl_target={self.kl_target!r}]")
+    if not 0 <= self.kl_decay_start < 1:
+      raise ValueError(f"kl_decay_start={self.kl_decay_start!r}; allowed "
+                       "values: [0, 1), a fraction of total_frames")
     for name in ("lr", "gamma", "lmbda", "clip_epsilon"):
       if not 0 < getattr(self, name) <= 1:
         raise ValueError(f"{name}={getattr(self, name)!r}; allowed values: (0, 1]")
@@ -275,6 +290,16 @@ class PPOConfig:
   @property
   def frames_per_batch(self):
     return self.num_envs * self.horizon
+
+  def kl_target_at(self, frames):
+    """The adaptive schedule's KL target after `frames` env steps: kl_target,
+    then from kl_decay_start * total_frames a geometric fall to
+    kl_target_final at total_frames (constant when that is 0)."""
+    if self.kl_target_final <= 0:
+      return self.kl_target
+    start = self.kl_decay_start * self.total_frames
+    progress = min(max((frames - start) / (self.total_frames - start), 0.0), 1.0)
+    return self.kl_target * (self.kl_target_final / self.kl_target) ** progress
 
   def to_dict(self):
     return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
