@@ -158,6 +158,11 @@ def train(config, resume=None, recipe="ppo"):
     changed = [f"{name} {plain(state['config'][name])!r} -> {plain(value)!r}"
                for name, value in config.to_dict().items()
                if name in state["config"] and plain(state["config"][name]) != plain(value)]
+    # options added since the checkpoint was written: its run had their defaults
+    defaults = PPOConfig().to_dict()
+    changed += [f"{name} (new since the checkpoint) {plain(value)!r}"
+                for name, value in config.to_dict().items()
+                if name not in state["config"] and plain(value) != plain(defaults[name])]
     if changed:
       print(f"resumed with {'; '.join(changed)}", file=sys.stderr)
     actor.load_state_dict(state["actor"])

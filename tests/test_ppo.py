@@ -12,7 +12,7 @@ from tensordict import TensorDict
 
 from agile_rl import load_policy
 from agile_rl.envs import make_env
-from agile_rl.objectives.checkpoint import load_checkpoint
+from agile_rl.objectives.checkpoint import load_checkpoint, save_checkpoint
 from agile_rl.objectives.config import PPOConfig
 from agile_rl.objectives.policy import export_policy, read_policy
 
@@ -424,3 +424,14 @@ def test_recipe_adapts_the_learning_rate_to_the_scheduled_kl_target(tmp_path):
     expected = (lr_before / 1.5 if kl > 2 * target else
                 lr_before * 1.5 if kl < target / 2 else lr_before)
     assert lr == pytest.approx(min(max(expected, 1e-6), 1e-2))
+  # a checkpoint written before the option existed: resuming says it is new
+  checkpoint = os.path.join(tmp_path, "ppo_sync_s0", "checkpoint.pt")
+  state = load_checkpoint(checkpoint)
+  del state["config"]["kl_target_final"]
+  save_checkpoint(checkpoint, state)
+  result = run_recipe("ppo_sync", tmp_path, "--total-frames", "2560",
+                      "--kl-target-final", "0.001", "--kl-decay-start", "0",
+                      "--logger", "csv", "--resume", checkpoint)
+  assert result.returncode == 0, result.stderr[-3000:]
+  assert ("resumed with total_frames 2048 -> 2560; kl_target_final (new since "
+          "the checkpoint) 0.001") in result.stderr
