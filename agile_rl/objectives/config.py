@@ -108,8 +108,10 @@ class PPOConfig:
   kl_target_final: float = 0.0
   """Beyond the thesis: the KL target at the end of the budget; from
   kl_decay_start on it falls geometrically from kl_target to this, so that the
-  late updates take smaller steps (15b's evaluations swung between 60 and 86 %
-  at a constant target, docs/learning.md). 0: kl_target throughout."""
+  late updates take smaller steps: with a constant target run 16a's
+  evaluations swung between 60 and 86 %, with 0.001 from 0.6 of the budget
+  (run 16c) 75-84 %, and its final policy succeeded in 77 % against 66 %
+  (docs/learning.md). 0: kl_target throughout."""
   kl_decay_start: float = 0.5
   """Fraction of total_frames at which kl_target starts falling to
   kl_target_final."""
