@@ -106,7 +106,7 @@ class PPOConfig:
   """rl-games' adaptive schedule: the rate divides by 1.5 when an iteration's
   KL exceeds twice this and multiplies by 1.5 below half of it; 0 keeps it fixed."""
   kl_target_final: float = 0.0
-  """Beyond the thesis: the KL target at the end of the budget; from
+  """Beyond the thesis: the KL target [nats] at the end of the budget; from
   kl_decay_start on it falls geometrically from kl_target to this, so that the
   late updates take smaller steps: with a constant target run 16a's
   evaluations swung between 60 and 86 %, with 0.001 from 0.6 of the budget
@@ -278,8 +278,7 @@ class PPOConfig:
     if len(self.rate_d_gains) != 3 or min(self.rate_d_gains) < 0:
       raise ValueError(f"rate_d_gains={tuple(self.rate_d_gains)!r}; allowed "
                        "values: three gains >= 0 (roll, pitch, yaw)")
-    if self.kl_target_final < 0 or (self.kl_target_final > 0 and not
-                                    self.kl_target_final <= self.kl_target):
+    if not (self.kl_target_final == 0 or 0 < self.kl_target_final <= self.kl_target):
       raise ValueError(f"kl_target_final={self.kl_target_final!r}; allowed "
                        f"values: 0 (off) or (0, kl_target={self.kl_target!r}]")
     if not 0 <= self.kl_decay_start < 1:
