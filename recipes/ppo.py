@@ -431,7 +431,8 @@ def _field_docs():
   for node, after in zip(body, body[1:]):
     if (isinstance(node, ast.AnnAssign) and isinstance(after, ast.Expr)
         and isinstance(after.value, ast.Constant)):
-      docs[node.target.id] = " ".join(after.value.value.split())
+      # argparse formats help with %: a literal percent sign must be doubled.
+      docs[node.target.id] = " ".join(after.value.value.split()).replace("%", "%%")
   return docs
 
 

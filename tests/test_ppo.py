@@ -224,6 +224,20 @@ def test_bad_options_are_refused_before_anything_runs(tmp_path):
   assert result.returncode == 2 and "minibatch_size=300" in result.stderr
 
 
+def test_help_lists_every_option_with_its_doc(capsys):
+  # argparse %-formats help strings; a doc with a bare "%" used to crash --help.
+  import dataclasses
+  sys.path.insert(0, RECIPES)
+  from ppo import parse_args
+  with pytest.raises(SystemExit) as exit_:
+    parse_args("ppo_sync", ["--help"])
+  assert exit_.value.code == 0
+  text = " ".join(capsys.readouterr().out.split())
+  for field in dataclasses.fields(PPOConfig):
+    assert "--" + field.name.replace("_", "-") in text
+  assert "succeeded in 77 % against 66 %" in text
+
+
 def test_learning_beats_the_random_policy(tmp_path):
   """Target reward, 40 iterations of 256 envs x 32 steps (~2 min on 2 cores):
   the deterministic evaluation's return must clearly beat a random policy's.
