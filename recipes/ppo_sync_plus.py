@@ -14,6 +14,14 @@ with these changes, each measured in docs/learning.md (runs 2b-6b):
   that hovering at the target after flying around the gate is no longer a
   stream worth more than the attempts (run 6b: the first run whose curriculum
   reached the full ranges, best evaluation 48 % against 4b's 23 %);
+- the sync terms held at their maximum once the drone is through the ring
+  (reward "sync_through_held"; the thesis's own suggestion against its
+  policy's oscillation at the target): the sync terms no longer pull the
+  drone after the swinging ring while it hovers at the target, and a passage
+  is worth what it was. Three seeds, none against: seed 2 87.1 % (best,
+  run 15b) against 77.7 % (run 13b+), seed 0 34.9 % at 40 M (run 17a)
+  against 32.3 % (run 12c; best 46.0 %), seed 1 level (run 16b against 15a);
+  "sync_through" was the default until session 17;
 - the passage narrowed with the curriculum (`--curriculum-passage-opening
   0.1`): `GatePassage`'s opening shrinks from 0.205 m at the first level to
   the bonus sphere's 0.1 m at the full ranges, so passing the ring off its
@@ -74,14 +82,14 @@ with these changes, each measured in docs/learning.md (runs 2b-6b):
 run (3c), fixed scales in the next (3d), value normalisation in 4b, the fast
 rate loop in 6a, the gated target term in 6b, the narrowing passage in 7a,
 the patience in 8a, the ghost target in 9c, the mirror in 12b-15a (the
-default since session 15); the first three are not ablated
+default since session 15), the held sync terms in 15b-17a (since session 17); the first three are not ablated
 one by one, and the last four were measured with the fast loop only.
 """
 
 from ppo import main
 
 if __name__ == "__main__":
-  main("ppo_sync_plus", reward="sync_through", rate_d_gains=(0.0, 0.0, 0.0),
+  main("ppo_sync_plus", reward="sync_through_held", rate_d_gains=(0.0, 0.0, 0.0),
        curriculum="start_state", curriculum_passage_opening=0.1,
        curriculum_start=0.0, curriculum_step=0.1, curriculum_promote_at=0.4,
        curriculum_patience_frames=8_000_000,

@@ -79,7 +79,7 @@ def test_recipe_smoke_and_resume(recipe, tmp_path, sync_run):
 
 
 def test_sync_plus_recipe_runs_its_curriculum(tmp_path):
-  """ppo_sync_plus's real path: reward sync_through with the fast rate loop,
+  """ppo_sync_plus's real path: reward sync_through_held with the fast rate loop,
   the start curriculum at its first level with the ghost gate (r_target
   paid before the passage there, so it is logged) and the passage narrowing
   with its levels (0.205 m at the first), fixed scales, separate clipping,
@@ -88,7 +88,7 @@ def test_sync_plus_recipe_runs_its_curriculum(tmp_path):
   result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "1024")
   assert result.returncode == 0, result.stderr[-3000:]
   state = load_checkpoint(os.path.join(tmp_path, "ppo_sync_plus_s0", "checkpoint.pt"))
-  assert state["config"]["reward"] == "sync_through"
+  assert state["config"]["reward"] == "sync_through_held"
   assert tuple(state["config"]["rate_d_gains"]) == (0.0, 0.0, 0.0)
   assert state["config"]["curriculum"] == "start_state"
   assert state["config"]["curriculum_passage_opening"] == 0.1
@@ -106,7 +106,7 @@ def test_sync_plus_recipe_runs_its_curriculum(tmp_path):
   with open(os.path.join(scalars, "passage_opening.csv")) as file:
     assert [float(line.split(",")[1]) for line in file] == pytest.approx([0.205] * 2)
   for name in ("reward_progress", "reward_passage", "reward_target_after_passage",
-               "grad_norm_actor", "grad_norm_critic"):
+               "reward_sync_held_after_passage", "grad_norm_actor", "grad_norm_critic"):
     assert os.path.isfile(os.path.join(scalars, f"{name}.csv"))
   with open(os.path.join(scalars, "reward_target_after_passage.csv")) as file:
     assert min(float(line.split(",")[1]) for line in file) > 0.01
