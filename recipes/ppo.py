@@ -364,6 +364,8 @@ def train(config, resume=None, recipe="ppo"):
           checkpoint(os.path.join(run_dir, "best.pt"))
       if iteration % config.checkpoint_every == 0 or last or stop["requested"]:
         checkpoint(checkpoint_path)
+        if config.keep_checkpoints:
+          checkpoint(os.path.join(run_dir, "checkpoints", f"{frames:012d}.pt"))
       wall_time += time.perf_counter() - updated
       start = time.perf_counter()
       if stop["requested"]:

@@ -14,7 +14,7 @@ from agile_rl import load_policy
 from agile_rl.envs import make_env
 from agile_rl.objectives.checkpoint import load_checkpoint, save_checkpoint
 from agile_rl.objectives.config import PPOConfig
-from agile_rl.objectives.policy import export_policy, read_policy
+from agile_rl.objectives.policy import average_policies, export_policy, read_policy
 
 RECIPES = os.path.join(os.path.dirname(__file__), os.pardir, "recipes")
 TINY = ["--num-envs", "32", "--horizon", "16", "--minibatch-size", "256",
@@ -186,6 +186,44 @@ def test_exported_policy_file_acts_like_its_checkpoint(sync_run, tmp_path):
   half.write_bytes(path.read_bytes()[:1000])
   with pytest.raises(ValueError, match="half.pt.*truncated or corrupt"):
     load_policy(half)
+
+
+def test_kept_checkpoints_average_into_a_policy_file(tmp_path):
+  result = run_recipe("ppo_sync", tmp_path, "--total-frames", "2048",
+                      "--keep-checkpoints", "true", "--eval-every", "0")
+  assert result.returncode == 0, result.stderr[-3000:]
+  kept = sorted(glob.glob(os.path.join(tmp_path, "ppo_sync_s0", "checkpoints", "*.pt")))
+  # 512 frames an iteration, a checkpoint every 2 iterations
+  assert [os.path.basename(p) for p in kept] == ["000000001024.pt", "000000002048.pt"]
+  first, last = (load_checkpoint(p) for p in kept)
+  assert not torch.equal(first["actor"]["module.0.module.mlp.0.weight"],
+                         last["actor"]["module.0.module.mlp.0.weight"])
+  out = tmp_path / "averaged.pt"
+  run = subprocess.run([sys.executable, os.path.join(RECIPES, "average_policies.py"),
+                        str(out), *kept], capture_output=True, text=True, timeout=120)
+  assert run.returncode == 0, run.stderr
+  assert "the mean of 2 actors, 1,024 to 2,048 frames" in run.stdout
+  averaged = read_policy(out)
+  for key, value in last["actor"].items():
+    if torch.is_floating_point(value):
+      torch.testing.assert_close(averaged["actor"][key],
+                                 (first["actor"][key] + value) / 2)
+    else:
+      assert torch.equal(averaged["actor"][key], value)
+  assert averaged["frames"] == 2048 and averaged["provenance"]["averaged_frames"] == [1024, 2048]
+  env = make_env(3, seed=1)
+  action = load_policy(out)(env.reset())["action"]
+  assert action.shape == (3, 4) and torch.isfinite(action).all()
+  env.close()
+  other = tmp_path / "other.pt"
+  save_checkpoint(other, dict(last, config=dict(last["config"], actor_hidden=[64, 64])))
+  run = subprocess.run([sys.executable, os.path.join(RECIPES, "average_policies.py"),
+                        str(tmp_path / "bad.pt"), kept[0], str(other)],
+                       capture_output=True, text=True, timeout=120)
+  assert run.returncode == 2 and "actor_hidden=" in run.stderr
+  assert not os.path.exists(tmp_path / "bad.pt")
+  with pytest.raises(ValueError, match="paths: 1 given; averaging needs at least two"):
+    average_policies(kept[:1], tmp_path / "one.pt")
 
 
 def test_bad_checkpoints_give_clear_errors(sync_run, tmp_path):

@@ -189,6 +189,10 @@ class PPOConfig:
   osmesa (about 10 s a clip); skipped with a note when rendering is off."""
   checkpoint_every: int = 50
   """Iterations between checkpoints (also at the end and on Ctrl-C / SIGTERM)."""
+  keep_checkpoints: bool = False
+  """Also keep every checkpoint written as checkpoints/<frames>.pt in the run's
+  folder (about 3 MB each with [128, 128] networks), e.g. to average the late
+  policies (recipes/average_policies.py); checkpoint.pt is the latest either way."""
   logger: str = "wandb"
   """"wandb" (offline unless WANDB_MODE says otherwise) or "csv"."""
   run_dir: str = "runs"

@@ -2,7 +2,8 @@
 
 `export_policy` writes the actor of a training checkpoint alone (a policy
 file, a tenth of the checkpoint's size: no critic, no optimiser state), as
-committed under ``policies/``; `load_policy` reads either kind.
+committed under ``policies/``; `average_policies` writes the mean of several;
+`load_policy` reads either kind.
 """
 
 import torch
@@ -57,6 +58,53 @@ def export_policy(checkpoint_path, policy_path, **provenance):
   state = load_checkpoint(checkpoint_path)
   policy = {key: state[key] for key in POLICY_KEYS}
   policy.update(source=str(checkpoint_path), provenance=dict(provenance))
+  save_checkpoint(policy_path, dict(policy, format=POLICY_FORMAT))
+  return policy
+
+
+# The fields that make two policies' actors the same function of the same
+# observation, and fly them with the same controller.
+AVERAGE_MATCHING_FIELDS = ("actor_hidden", "distribution", "mirror_symmetric",
+                           "hidden_dtype", "normalize_observations",
+                           "observation_scales", "rate_loop", "rate_d_gains",
+                           "yaw_rate_max")
+
+
+def average_policies(paths, policy_path, **provenance):
+  """Writes a policy file whose actor is the mean of the actors of `paths`
+  (policy files or checkpoints of one run's late iterations, e.g. those
+  `keep_checkpoints` writes); config and counters are the last path's. Float
+  tensors (weights, log std, observation statistics) are averaged; integer
+  ones (the statistics' counts) are the last path's. Returns its state.
+
+  Raises:
+    ValueError: fewer than two paths, or policies whose networks or
+      controllers differ (the message names both files and the field).
+  """
+  paths = [str(path) for path in paths]
+  if len(paths) < 2:
+    raise ValueError(f"paths: {len(paths)} given; averaging needs at least two "
+                     "policy files or checkpoints")
+  states = [read_policy(path) for path in paths]
+  last = states[-1]
+  for path, state in zip(paths, states):
+    for field in AVERAGE_MATCHING_FIELDS:
+      mine, theirs = state["config"].get(field), last["config"].get(field)
+      if mine != theirs:
+        raise ValueError(f"{path!r} has {field}={mine!r} but {paths[-1]!r} has "
+                         f"{theirs!r}; only policies of one architecture and "
+                         "controller can be averaged")
+    if set(state["actor"]) != set(last["actor"]):
+      raise ValueError(f"{path!r} and {paths[-1]!r} have different actor parameters")
+  actor = {}
+  for key, value in last["actor"].items():
+    if torch.is_floating_point(value):
+      actor[key] = torch.stack([state["actor"][key] for state in states]).mean(0)
+    else:
+      actor[key] = value
+  policy = {key: last[key] for key in POLICY_KEYS}
+  policy.update(actor=actor, source=paths,
+                provenance=dict(provenance, averaged_frames=[s["frames"] for s in states]))
   save_checkpoint(policy_path, dict(policy, format=POLICY_FORMAT))
   return policy
 
