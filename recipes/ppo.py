@@ -32,6 +32,7 @@ from agile_rl.evaluation import run_episodes, summarize
 from agile_rl.objectives.checkpoint import load_checkpoint, save_checkpoint
 from agile_rl.objectives.config import PPOConfig
 from agile_rl.objectives.curriculum import CURRICULA
+from agile_rl.objectives.kl import gaussian_kl
 from agile_rl.objectives.networks import GaussianHead, make_actor_critic
 from agile_rl.objectives.policy import DeterministicPolicy
 from agile_rl.transforms.episode import CRASHED, NOT_PASSED, SUCCESS
@@ -142,7 +143,8 @@ def train(config, resume=None, recipe="ppo"):
                   average_gae=False)
   optimizer = torch.optim.Adam(loss_module.parameters(), lr=config.lr)
   update_keys = {*loss_module.in_keys, *actor.in_keys, *critic.in_keys,
-                 loss_module.tensor_keys.advantage, loss_module.tensor_keys.value_target}
+                 loss_module.tensor_keys.advantage, loss_module.tensor_keys.value_target,
+                 "loc", "scale"}  # the collecting policy's Gaussian, for gaussian_kl
   actor_parameters = list(actor.parameters())
   critic_parameters = list(critic.parameters())
   lr = config.lr
@@ -247,14 +249,23 @@ def train(config, resume=None, recipe="ppo"):
       # (57 leaves: raw keys, reward terms, episode records) took about as
       # long as the loss and its backward pass.
       data = batch.select(*update_keys, strict=False).reshape(-1)
-      kls, losses = [], {"objective": [], "critic": []}
+      kls, sampled_kls, losses = [], [], {"objective": [], "critic": []}
       grad_norms = {"actor": [], "critic": []}  # before clipping
       for _ in range(config.epochs):
         for index in torch.randperm(data.numel()).split(config.minibatch_size):
-          out = loss_module(data[index])
+          minibatch = data[index]
+          out = loss_module(minibatch)
           total = out["loss_objective"] + out["loss_critic"] * value_scale
           if "loss_entropy" in out.keys():
             total = total + out["loss_entropy"]
+          if config.kl_estimate == "analytic":  # before the step, as rl-games
+            with torch.no_grad():
+              loc, scale = action_head(minibatch["observation"])
+              kls.append(gaussian_kl(minibatch["loc"], minibatch["scale"],
+                                     loc, scale).item())
+          else:
+            kls.append(out["kl_approx"].item())
+          sampled_kls.append(out["kl_approx"].item())
           optimizer.zero_grad()
           total.backward()
           groups = (actor_parameters, critic_parameters)
@@ -270,7 +281,6 @@ def train(config, resume=None, recipe="ppo"):
           optimizer.step()
           grad_norms["actor"].append(norms[0].item())
           grad_norms["critic"].append(norms[1].item())
-          kls.append(out["kl_approx"].item())
           losses["objective"].append(out["loss_objective"].item())
           losses["critic"].append(out["loss_critic"].item())
       kl = float(np.mean(kls))
@@ -299,6 +309,7 @@ def train(config, resume=None, recipe="ppo"):
           "train/env_steps_per_s": batch.numel() / (updated - start),
           "train/update_share": (updated - collected) / (updated - start),
           "train/kl": kl, "train/kl_first_minibatch": kls[0],
+          "train/kl_sampled": float(np.mean(sampled_kls)),
           "train/kl_target": kl_target,
           "train/lr": lr, "train/loss_objective": float(np.mean(losses["objective"])),
           "train/loss_critic": float(np.mean(losses["critic"])),  # reward units²

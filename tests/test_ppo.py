@@ -152,6 +152,10 @@ def test_first_minibatch_kl_is_zero(sync_run):
   with open(path) as file:
     kls = [float(line.split(",")[1]) for line in file if line.strip()]
   assert len(kls) >= 4 and max(abs(k) for k in kls) < 1e-5
+  # torchrl's sampled estimate is logged beside the closed form the schedule reads
+  path = os.path.join(sync_run, "ppo_sync_s0", "scalars", "train", "kl_sampled.csv")
+  with open(path) as file:
+    assert len([line for line in file if line.strip()]) == len(kls)
 
 
 def test_load_policy_works_for_any_num_envs(sync_run):
@@ -453,6 +457,34 @@ def test_kl_target_falls_geometrically_to_its_final_value():
     PPOConfig(kl_target_final=0.01)
   with pytest.raises(ValueError, match=r"kl_decay_start=1.0; allowed values: \[0, 1\)"):
     PPOConfig(kl_decay_start=1.0)
+
+
+def test_analytic_kl_is_blind_to_saturated_actions_and_exact_otherwise():
+  from torchrl.envs.utils import ExplorationType, set_exploration_type
+  from agile_rl.objectives.kl import gaussian_kl
+  from agile_rl.objectives.networks import GaussianHead, make_actor_critic
+  torch.manual_seed(0)
+  loc_old, loc_new = torch.randn(256, 4), torch.randn(256, 4)
+  scale_old, scale_new = torch.rand(256, 4) + 0.1, torch.rand(256, 4) + 0.1
+  expected = torch.distributions.kl_divergence(
+      torch.distributions.Normal(loc_old, scale_old),
+      torch.distributions.Normal(loc_new, scale_new)).sum(-1).mean()
+  torch.testing.assert_close(gaussian_kl(loc_old, scale_old, loc_new, scale_new), expected)
+  # A policy whose second action sits far in the tanh's tail (pre-tanh -12):
+  # at equal parameters the sampled estimate is tens of nats, the closed form 0.
+  actor, _, _ = make_actor_critic((32, 32), (32, 32))
+  head = next(m for m in actor.modules() if isinstance(m, GaussianHead))
+  with torch.no_grad():
+    head.mlp[-1].bias.copy_(torch.tensor([0.0, -12.0, 0.0, 0.0]))
+  batch = TensorDict({"observation": torch.randn(1024, 19)}, [1024])
+  with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+    actor(batch)
+    sampled = (batch["action_log_prob"] - actor.get_dist(batch).log_prob(batch["action"])).mean()
+    loc, scale = head(batch["observation"])
+  assert sampled > 1.0
+  assert gaussian_kl(batch["loc"], batch["scale"], loc, scale) == 0
+  with pytest.raises(ValueError, match="kl_estimate='exact'; allowed values: 'analytic', 'sampled'"):
+    PPOConfig(kl_estimate="exact")
 
 
 def test_recipe_adapts_the_learning_rate_to_the_scheduled_kl_target(tmp_path):

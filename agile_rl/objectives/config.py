@@ -112,6 +112,13 @@ class PPOConfig:
   evaluations swung between 60 and 86 %, with 0.001 from 0.6 of the budget
   (run 16c) 75-84 %, and its final policy succeeded in 77 % against 66 %
   (docs/learning.md). 0: kl_target throughout."""
+  kl_estimate: str = "analytic"
+  """How the adaptive schedule measures an iteration's KL: "analytic", in
+  closed form from the Gaussians' means and scales (rl-games' policy_kl;
+  `objectives/kl.py`), or "sampled", torchrl's kl_approx at the collected
+  actions, which actions saturated at the tanh's float32 limit inflate by up
+  to ~150 nats each (run 17c: the rate fell to its floor of 1e-6 and stayed;
+  runs before session 17 used it)."""
   kl_decay_start: float = 0.5
   """Fraction of total_frames at which kl_target starts falling to
   kl_target_final."""
@@ -212,7 +219,7 @@ class PPOConfig:
                "curriculum": ("none", "gate_angle", "start_state"),
                "rate_loop": ("control", "physics"),
                "observation_scales": ("running", "fixed"),
-               "hidden_dtype": HIDDEN_DTYPES}
+               "hidden_dtype": HIDDEN_DTYPES, "kl_estimate": ("analytic", "sampled")}
     for name, allowed in choices.items():
       if getattr(self, name) not in allowed:
         raise ValueError(f"{name}={getattr(self, name)!r}; allowed values: "

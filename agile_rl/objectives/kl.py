@@ -1,0 +1,27 @@
+"""The KL divergence that the adaptive learning rate reads.
+
+torchrl's `ClipPPOLoss` reports ``kl_approx``, the minibatch mean of
+log pi_old(a) - log pi(a) at the collected actions. With the tanh-squashed
+Gaussian that estimate breaks where the policy saturates: an action whose
+pre-tanh value lies beyond ~9 is stored as tanh(u) = +-0.99999994 in float32,
+the recomputed log-probability inverts the rounded action instead of u, and
+a sample at equal parameters differs by up to ~150 nats. A handful of such
+samples keep the estimate above twice the target, and rl-games' rule then
+divides the rate down to its floor (run 17c, docs/learning.md).
+
+rl-games (the thesis's trainer) computes the KL in closed form from the
+Gaussians' means and scales instead; tanh is a bijection, so the KL of the
+pre-tanh Gaussians is exactly that of the squashed ones, and it needs no
+actions at all.
+"""
+
+import torch
+
+
+def gaussian_kl(loc_old, scale_old, loc_new, scale_new):
+  """Mean over the batch of KL(N(loc_old, scale_old) || N(loc_new, scale_new))
+  [nats], summed over the action dimensions (diagonal Gaussians, (..., 4))."""
+  variance_ratio = (scale_old / scale_new) ** 2
+  per_dimension = 0.5 * (variance_ratio + ((loc_new - loc_old) / scale_new) ** 2
+                         - 1.0 - torch.log(variance_ratio))
+  return per_dimension.sum(-1).mean()
