@@ -30,7 +30,7 @@ from agile_rl.envs.factory import load_start_state_dicts, start_state_dicts
 from agile_rl.envs.termination import MAX_EPISODE_STEPS
 from agile_rl.evaluation import run_episodes, summarize
 from agile_rl.objectives.checkpoint import load_checkpoint, save_checkpoint
-from agile_rl.objectives.config import PPOConfig
+from agile_rl.objectives.config import VALUES_BEFORE_OPTION, PPOConfig
 from agile_rl.objectives.curriculum import CURRICULA
 from agile_rl.objectives.kl import gaussian_kl
 from agile_rl.objectives.networks import GaussianHead, make_actor_critic
@@ -160,11 +160,13 @@ def train(config, resume=None, recipe="ppo"):
     changed = [f"{name} {plain(state['config'][name])!r} -> {plain(value)!r}"
                for name, value in config.to_dict().items()
                if name in state["config"] and plain(state["config"][name]) != plain(value)]
-    # options added since the checkpoint was written: its run had their defaults
-    defaults = PPOConfig().to_dict()
+    # options added since the checkpoint was written: its run had their
+    # defaults, or what came before them
+    earlier = {**PPOConfig().to_dict(), **VALUES_BEFORE_OPTION}
     changed += [f"{name} (new since the checkpoint) {plain(value)!r}"
+                + (f" (its run had {earlier[name]!r})" if name in VALUES_BEFORE_OPTION else "")
                 for name, value in config.to_dict().items()
-                if name not in state["config"] and plain(value) != plain(defaults[name])]
+                if name not in state["config"] and plain(value) != plain(earlier[name])]
     if changed:
       print(f"resumed with {'; '.join(changed)}", file=sys.stderr)
     actor.load_state_dict(state["actor"])

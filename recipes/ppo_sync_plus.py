@@ -82,8 +82,9 @@ with these changes, each measured in docs/learning.md (runs 2b-6b):
 run (3c), fixed scales in the next (3d), value normalisation in 4b, the fast
 rate loop in 6a, the gated target term in 6b, the narrowing passage in 7a,
 the patience in 8a, the ghost target in 9c, the mirror in 12b-15a (the
-default since session 15), the held sync terms in 15b-17a (since session 17); the first three are not ablated
-one by one, and the last four were measured with the fast loop only.
+default since session 15), the held sync terms in 15b-17a (since session
+17); the first three are not ablated one by one, and the last four were
+measured with the fast loop only.
 """
 
 from ppo import main

@@ -511,11 +511,12 @@ def test_recipe_adapts_the_learning_rate_to_the_scheduled_kl_target(tmp_path):
   # a checkpoint written before the option existed: resuming says it is new
   checkpoint = os.path.join(tmp_path, "ppo_sync_s0", "checkpoint.pt")
   state = load_checkpoint(checkpoint)
-  del state["config"]["kl_target_final"]
+  del state["config"]["kl_target_final"], state["config"]["kl_estimate"]
   save_checkpoint(checkpoint, state)
   result = run_recipe("ppo_sync", tmp_path, "--total-frames", "2560",
                       "--kl-target-final", "0.001", "--kl-decay-start", "0",
                       "--logger", "csv", "--resume", checkpoint)
   assert result.returncode == 0, result.stderr[-3000:]
   assert ("resumed with total_frames 2048 -> 2560; kl_target_final (new since "
-          "the checkpoint) 0.001") in result.stderr
+          "the checkpoint) 0.001; kl_estimate (new since the checkpoint) "
+          "'analytic' (its run had 'sampled')") in result.stderr

@@ -5,6 +5,11 @@ import dataclasses
 import typing
 
 
+# What runs did before an option existed, where that is not the option's
+# default: a resumed checkpoint without the field ran with this.
+VALUES_BEFORE_OPTION = {"kl_estimate": "sampled"}
+
+
 @dataclasses.dataclass
 class PPOConfig:
   # --- task -------------------------------------------------------------------
