@@ -12,6 +12,7 @@ observation statistics, logging, evaluation, checkpoints.
 import argparse
 import dataclasses
 import os
+import shutil
 import signal
 import sys
 import time
@@ -260,14 +261,14 @@ def train(config, resume=None, recipe="ppo"):
           total = out["loss_objective"] + out["loss_critic"] * value_scale
           if "loss_entropy" in out.keys():
             total = total + out["loss_entropy"]
+          sampled_kls.append(out["kl_approx"].item())
           if config.kl_estimate == "analytic":  # before the step, as rl-games
             with torch.no_grad():
               loc, scale = action_head(minibatch["observation"])
               kls.append(gaussian_kl(minibatch["loc"], minibatch["scale"],
                                      loc, scale).item())
           else:
-            kls.append(out["kl_approx"].item())
-          sampled_kls.append(out["kl_approx"].item())
+            kls.append(sampled_kls[-1])
           optimizer.zero_grad()
           total.backward()
           groups = (actor_parameters, critic_parameters)
@@ -377,8 +378,10 @@ def train(config, resume=None, recipe="ppo"):
           checkpoint(os.path.join(run_dir, "best.pt"))
       if iteration % config.checkpoint_every == 0 or last or stop["requested"]:
         checkpoint(checkpoint_path)
-        if config.keep_checkpoints:
-          checkpoint(os.path.join(run_dir, "checkpoints", f"{frames:012d}.pt"))
+        if config.keep_checkpoints:  # a copy: serialised once
+          kept = os.path.join(run_dir, "checkpoints", f"{frames:012d}.pt")
+          os.makedirs(os.path.dirname(kept), exist_ok=True)
+          shutil.copyfile(checkpoint_path, kept)
       wall_time += time.perf_counter() - updated
       start = time.perf_counter()
       if stop["requested"]:

@@ -20,7 +20,8 @@ import torch
 
 def gaussian_kl(loc_old, scale_old, loc_new, scale_new):
   """Mean over the batch of KL(N(loc_old, scale_old) || N(loc_new, scale_new))
-  [nats], summed over the action dimensions (diagonal Gaussians, (..., 4))."""
+  [nats], summed over the action dimensions: diagonal Gaussians, (..., 4), in
+  the actor's pre-tanh action units (the "loc" and "scale" it writes)."""
   variance_ratio = (scale_old / scale_new) ** 2
   per_dimension = 0.5 * (variance_ratio + ((loc_new - loc_old) / scale_new) ** 2
                          - 1.0 - torch.log(variance_ratio))
