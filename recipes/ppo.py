@@ -104,6 +104,7 @@ def train(config, resume=None, recipe="ppo"):
         promote_at=config.curriculum_promote_at,
         demote_at=config.curriculum_demote_at,
         patience=int(-(-config.curriculum_patience_frames // config.frames_per_batch)),
+        judge_from=config.curriculum_judge_from,
         # the episodes that end in the first 700 steps after a promotion
         # began at the previous level: not counted
         settle=-(-MAX_EPISODE_STEPS // config.horizon), **options)
@@ -345,7 +346,14 @@ def train(config, resume=None, recipe="ppo"):
         judged = ended
         if partly_solid:
           judged = ended & torch.as_tensor(env.base_env.gate_solid)[:, None]
+        if curriculum.judge_from:  # the level's faster swings only
+          judged = judged & curriculum.judges(
+              batch["next", "episode", "start_gate_angle"].squeeze(-1))
+          if judged.any():
+            values["train/success_rate_judged"] = (
+                (outcomes[judged] == SUCCESS).float().mean().item())
         judged_success = outcomes[judged] == SUCCESS
+        values["train/episodes_judged"] = int(judged.sum())
         if partly_solid and judged.any():
           values["train/success_rate_solid_gate"] = judged_success.float().mean().item()
         if curriculum.update(judged_success.sum(), judged.sum()):

@@ -32,6 +32,20 @@ def test_bad_settings_are_named():
     GateAngleCurriculum(start=2.0)
   with pytest.raises(ValueError, match="curriculum_promote_at"):
     GateAngleCurriculum(promote_at=1.5)
+  with pytest.raises(ValueError, match=r"curriculum_judge_from=1.0; allowed values: \[0, 1\)"):
+    StartCurriculum(judge_from=1.0)
+
+
+def test_judge_from_keeps_the_levels_faster_swings():
+  import torch
+  curriculum = StartCurriculum("train", start=0.5, judge_from=0.5)
+  bound = curriculum.gate_angle_bound  # half the preset's pi/2
+  assert bound == pytest.approx(np.pi / 4)
+  angles = torch.tensor([0.0, -0.3 * bound, 0.49 * bound, -0.5 * bound, 0.9 * bound, -bound])
+  assert curriculum.judges(angles).tolist() == [False, False, False, True, True, True]
+  curriculum.update(1, 1)  # whatever the level, judge_from is a fraction of its bound
+  assert StartCurriculum("train", start=0.5).judges(angles).all()  # 0: every episode
+  assert StartCurriculum("train", start=0.0, judge_from=0.5).judges(angles[:1]).all()
 
 
 def test_env_draws_new_kept_angles_from_new_ranges():

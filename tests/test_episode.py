@@ -53,6 +53,33 @@ def test_hovering_away_from_the_gate_is_not_passed():
   assert (last["traversal_step"] == -1).all()
 
 
+def test_each_episode_keeps_its_gate_start_angle_across_resets():
+  """("episode", "start_gate_angle") is the hinge angle the episode began
+  with, at every step of it, and a reset simulation's new one (evaluation
+  mode: every episode draws its angle; training keeps one per simulation)."""
+  ranges = StartRanges(gate_angle=(-1.2, 1.2), drone_x=(-2.0, -2.0),
+                       drone_y=(0.0, 0.0), drone_z=(0.0, 0.0))
+  env = make_env(4, reward="sync", ranges=ranges, seed=3, training=False)
+  td = env.reset()
+  start = td["gate", "angle"].float()
+  assert torch.equal(td["episode", "start_gate_angle"], start)
+  assert start.abs().max() > 0.1 and len(set(start.flatten().tolist())) == 4
+  resets = 0
+  for _ in range(120):  # falling: every episode crashes within a few dozen steps
+    td["action"] = torch.tensor([-1.0, 0.0, 0.0, 0.0]).expand(env.action_spec.shape).clone()
+    out, td = env.step_and_maybe_reset(td)
+    assert torch.equal(out["next", "episode", "start_gate_angle"], start)
+    done = out["next", "done"].squeeze(-1)
+    if done.any():
+      resets += int(done.sum())
+      new = td["gate", "angle"].float()
+      assert torch.equal(td["episode", "start_gate_angle"][done], new[done])
+      assert not torch.equal(new[done], start[done])  # a fresh draw
+      start = torch.where(done[:, None], new, start)
+  env.close()
+  assert resets >= 4
+
+
 def test_falling_is_a_crash():
   out = fly_episode(start_at(-2.0, 0.0, 3.0), [-1.0, 0.0, 0.0, 0.0])
   last = out[-1]["episode"]

@@ -126,6 +126,24 @@ def test_curriculum_narrows_the_passage_opening(tmp_path):
     assert [float(line.split(",")[1]) for line in file] == pytest.approx([0.12])
 
 
+def test_curriculum_judges_the_levels_faster_swings(tmp_path):
+  """--curriculum-judge-from 0.5 at level 0.5 (gate start angles within
+  ±45°): of the episodes ended in an iteration (a young policy's crashes),
+  only those begun at |theta0| >= 22.5° judge it."""
+  result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "4096",
+                      "--curriculum-start", "0.5", "--curriculum-judge-from", "0.5",
+                      "--logger", "csv")
+  assert result.returncode == 0, result.stderr[-3000:]
+  scalars = os.path.join(tmp_path, "ppo_sync_plus_s0", "scalars", "train")
+  def logged(name):
+    with open(os.path.join(scalars, f"{name}.csv")) as file:
+      return [float(line.split(",")[1]) for line in file]
+  ended, judged = logged("episodes_ended"), logged("episodes_judged")
+  assert len(ended) == len(judged) == 8
+  assert all(j <= e for e, j in zip(ended, judged)), (ended, judged)
+  assert 0 < sum(judged) < sum(ended), (ended, judged)
+
+
 def test_curriculum_patience_promotes_without_successes(tmp_path):
   """--curriculum-patience-frames 600 rounds up to two 512-step iterations:
   a tiny run, which ends no episode, is promoted at the second and fourth.
@@ -264,6 +282,8 @@ def test_bad_options_are_refused_before_anything_runs(tmp_path):
   assert not os.listdir(tmp_path)
   result = run_recipe("ppo_sync", tmp_path, "--minibatch-size", "300")
   assert result.returncode == 2 and "minibatch_size=300" in result.stderr
+  result = run_recipe("ppo_sync", tmp_path, "--curriculum-judge-from", "0.5")
+  assert result.returncode == 2 and "curriculum_judge_from=0.5 needs a curriculum" in result.stderr
 
 
 def test_help_lists_every_option_with_its_doc(capsys):

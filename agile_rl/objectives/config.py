@@ -184,6 +184,12 @@ class PPOConfig:
   r_target of "sync_through". 0: passage_opening at every level."""
   curriculum_promote_at: float = 0.7
   """Training success rate (over the last 10 iterations' ended episodes) that promotes."""
+  curriculum_judge_from: float = 0.0
+  """The ended episodes that judge a level: those whose gate start angle
+  |theta0| is at least this fraction of the level's bound (0: all of them;
+  0.5: the faster-swinging half). With all of them, the easy swings, which
+  make up most of a level, carry a promotion that the new, faster ones
+  alone would not earn."""
   curriculum_demote_at: float = 0.0
   """Training success rate under which 10 iterations demote by curriculum_step
   (0: never)."""
@@ -259,6 +265,12 @@ class PPOConfig:
       raise ValueError(f"curriculum_demote_at={self.curriculum_demote_at!r}; "
                        f"allowed values: [0, curriculum_promote_at="
                        f"{self.curriculum_promote_at!r})")
+    if not 0 <= self.curriculum_judge_from < 1:
+      raise ValueError(f"curriculum_judge_from={self.curriculum_judge_from!r}; "
+                       "allowed values: [0, 1)")
+    if self.curriculum_judge_from and self.curriculum == "none":
+      raise ValueError(f"curriculum_judge_from={self.curriculum_judge_from!r} "
+                       "needs a curriculum; allowed: 0 with curriculum='none'")
     if self.curriculum_patience_frames < 0:
       raise ValueError(f"curriculum_patience_frames="
                        f"{self.curriculum_patience_frames!r}; allowed values: "

@@ -3,7 +3,8 @@
 Beyond the thesis (it trains on the full ranges from the start). Both
 curricula share one promotion rule (`_SuccessCurriculum`): a level is kept
 until the training episodes that ended over the last `window` iterations (at
-least `min_episodes` of them) succeed at the rate `promote_at`, or, with a
+least `min_episodes` of them; with `judge_from`, only those that started on
+the level's faster swings) succeed at the rate `promote_at`, or, with a
 `patience`, for at most that many iterations.
 
 - `GateAngleCurriculum`: only the gate's start angle widens; a gate released
@@ -29,7 +30,7 @@ class _SuccessCurriculum:
   """Share of the simulations in which the drone collides with the gate."""
 
   def __init__(self, start, step, promote_at, window, min_episodes, settle,
-               demote_at=0.0, patience=0):
+               demote_at=0.0, patience=0, judge_from=0.0):
     if not 0 <= start <= self.final:
       raise ValueError(f"curriculum_start={start!r}; allowed values: "
                        f"[0, {self.final:.4f}]")
@@ -43,7 +44,10 @@ class _SuccessCurriculum:
     if not (isinstance(patience, int) and patience >= 0):
       raise ValueError(f"patience={patience!r}; allowed values: integers "
                        ">= 0 (iterations; 0: never)")
+    if not 0 <= judge_from < 1:
+      raise ValueError(f"curriculum_judge_from={judge_from!r}; allowed values: [0, 1)")
     self.level = self.first_level = float(start)
+    self.judge_from = float(judge_from)
     self.patience = patience
     self.demote_at = float(demote_at)
     self.step, self.promote_at = float(step), float(promote_at)
@@ -67,6 +71,14 @@ class _SuccessCurriculum:
   def gate_collides(self):
     """Whether the drone collides with the gate in every simulation."""
     return self.gate_solid_fraction == 1.0
+
+  def judges(self, start_gate_angle):
+    """Which ended episodes judge the level, from their gate start angles
+    theta0 [rad] (any shape): |theta0| >= judge_from x the level's bound.
+    With judge_from = 0 all of them; with 0.5 the faster-swinging half, so
+    that the easy swings, most of a level's episodes, do not carry a
+    promotion that its new, faster swings would not earn."""
+    return abs(start_gate_angle) >= self.judge_from * self.gate_angle_bound
 
   def update(self, successes, episodes):
     """Counts one iteration's ended episodes; True when the level changed:
@@ -135,18 +147,20 @@ class GateAngleCurriculum(_SuccessCurriculum):
       (not below `start`); 0: never.
     patience: iterations after which a level promotes whatever its success
       rate (counted from the promotion, settling included); 0: never.
+    judge_from: the episodes that judge the level (`judges`): those whose
+      |theta0| is at least this fraction of the level's bound; 0: all.
   """
 
   def __init__(self, ranges="train", start=0.1, step=0.15, promote_at=0.8,
                window=10, min_episodes=200, settle=0, demote_at=0.0,
-               patience=0):
+               patience=0, judge_from=0.0):
     self.base = start_ranges(ranges)
     self.final = float(self.base.gate_angle[1])
     if start == 0:
       raise ValueError(f"curriculum_start={start!r}; allowed values: "
                        f"(0, {self.final:.4f}]")
     super().__init__(start, step, promote_at, window, min_episodes, settle,
-                     demote_at, patience)
+                     demote_at, patience, judge_from)
 
   @property
   def gate_angle_bound(self):
@@ -172,8 +186,8 @@ class StartCurriculum(_SuccessCurriculum):
   Args:
     ranges: the preset ("train", "test" or a `StartRanges`) of level 1.
     start, step: first level and its increment (fractions of the preset).
-    promote_at, window, min_episodes, settle, demote_at, patience: as
-      `GateAngleCurriculum`.
+    promote_at, window, min_episodes, settle, demote_at, patience,
+      judge_from: as `GateAngleCurriculum`.
     ghost_gate: at the first level the gate does not collide with the drone
       (`BatchedGateEnv.set_gate_collisions`): the straight flight through the
       ring is learned before a wobbly policy can learn that the ring's
@@ -187,7 +201,7 @@ class StartCurriculum(_SuccessCurriculum):
 
   def __init__(self, ranges="train", start=0.0, step=0.1, promote_at=0.6,
                window=10, min_episodes=200, settle=0, ghost_gate=False,
-               ghost_widening=False, demote_at=0.0, patience=0):
+               ghost_widening=False, demote_at=0.0, patience=0, judge_from=0.0):
     if ghost_gate and ghost_widening:
       raise ValueError("curriculum_ghost_gate and curriculum_ghost_widening "
                        "exclude each other; allowed: one of them")
@@ -196,7 +210,7 @@ class StartCurriculum(_SuccessCurriculum):
     self.ghost_widening = bool(ghost_widening)
     self.final = 2.0 if self.ghost_widening else 1.0
     super().__init__(start, step, promote_at, window, min_episodes, settle,
-                     demote_at, patience)
+                     demote_at, patience, judge_from)
 
   @property
   def gate_solid_fraction(self):

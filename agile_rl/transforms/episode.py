@@ -15,6 +15,9 @@ reset:
                     steps, never traversed); RUNNING otherwise
   strict_success    at the end: strict traversal, 700 steps, and the drone
                     within 0.5 m of the target
+  start_gate_angle  the gate's hinge angle at the episode's start, theta0
+                    [rad, about world x, 0 = hanging], float32: which swing
+                    an ended episode was judged on
 """
 
 import torch
@@ -89,6 +92,8 @@ class EpisodeStats(Transform):
     next_tensordict.set(("episode", "outcome"), outcome)
     next_tensordict.set(("episode", "strict_success"),
                         truncated & strict & near_target)
+    next_tensordict.set(("episode", "start_gate_angle"),
+                        tensordict.get(("episode", "start_gate_angle")))
     return next_tensordict
 
   def _reset(self, tensordict, tensordict_reset):
@@ -99,6 +104,7 @@ class EpisodeStats(Transform):
              "traversal_step": zeros(torch.int64) - 1,
              "outcome": zeros(torch.int64) + RUNNING}
     fresh.update({key: zeros(torch.bool) for key in _BOOL_KEYS})
+    fresh["start_gate_angle"] = tensordict_reset.get(("gate", "angle")).to(torch.float32)
     for key, value in fresh.items():
       carry_over(tensordict, tensordict_reset, ("episode", key), value)
     return tensordict_reset
@@ -113,6 +119,8 @@ class EpisodeStats(Transform):
                                     device=device),
         "outcome": Bounded(low=RUNNING, high=NOT_PASSED, shape=shape,
                            dtype=torch.int64, device=device),
+        "start_gate_angle": Unbounded(shape=shape, dtype=torch.float32,
+                                      device=device),
     }
     specs.update({key: Categorical(2, shape=shape, dtype=torch.bool,
                                    device=device) for key in _BOOL_KEYS})
