@@ -181,11 +181,16 @@ def train(config, resume=None, recipe="ppo"):
     if curriculum is not None and "curriculum" in state:
       curriculum.load_state_dict(state["curriculum"])
       apply_curriculum()
-    # The envs' start-state samplers and kept gate angles: the resumed run
-    # draws the starts the interrupted one would have (every episode restarts).
+    # The envs' start-state samplers, kept gate angles and clocks: the resumed
+    # run draws the starts the interrupted one would have, and every episode
+    # restarts but ends when the interrupted one would have, so the
+    # episodes do not all end together 700 steps later (a wave that skews
+    # the training rates and the curriculum's window; run 18a).
     if "start_states" in state:
       try:
         load_start_state_dicts(env.base_env, state["start_states"])
+        if curriculum is not None:  # the first episodes end on the old clocks
+          curriculum.restart_window()
       except ValueError as error:  # resumed with other num_envs/num_workers/seed
         tqdm.tqdm.write(f"start states drawn afresh: {error}")
     torch.set_rng_state(state["torch_rng"])

@@ -104,6 +104,11 @@ def test_promotion_waits_for_the_new_levels_episodes():
   assert not any(curriculum.update(1, 1) for _ in range(3))
   assert curriculum.level == pytest.approx(0.1)
   assert curriculum.update(1, 1) and curriculum.level == pytest.approx(0.2)
+  # a resume restarts the window: its first episodes (old clocks) do not judge
+  curriculum.update(0, 5)  # settling after the promotion
+  curriculum.restart_window()
+  assert not any(curriculum.update(1, 1) for _ in range(3))
+  assert curriculum.update(1, 1) and curriculum.level == pytest.approx(0.3)
 
 
 def test_ghost_gate_needs_the_start_curriculum():

@@ -172,6 +172,38 @@ def test_saved_start_state_samplers_continue_the_run(num_workers):
     env.close()
 
 
+def test_resumed_clocks_end_episodes_when_the_interrupted_run_would():
+  """The saved clocks: after the resumed env's full reset every simulation
+  starts afresh but keeps its control-step count, so the episodes that
+  began together in the interrupted run are truncated together at 700 steps
+  of their clock, and those that began later, later."""
+  run, resumed = (BatchedGateEnv(8, seed=3, training=True) for _ in range(2))
+  run.reset()
+  hover = TensorDict({"action": torch.full((8, 4), HOVER_ROTOR_THRUST,
+                                           dtype=torch.float64)}, [8])
+  for step in range(40):
+    if step == 15:
+      _partial_reset(run, [2, 6])
+    run.step(hover.clone())
+  assert run.step_count.tolist() == [40, 40, 25, 40, 40, 40, 25, 40]
+  resumed.load_start_state_dict(run.start_state_dict())
+  resumed.reset()
+  assert resumed.step_count.tolist() == run.step_count.tolist()
+  truncated_at = {}
+  for step in range(1, 676):
+    out = resumed.step(hover.clone())["next"]
+    for i in np.flatnonzero(out["truncated"].reshape(-1).numpy()):
+      truncated_at.setdefault(int(i), step)
+    assert not out["terminated"].any()  # a level drone at hover thrust stays up
+  assert truncated_at == {i: 660 if i not in (2, 6) else 675 for i in range(8)}
+  # a fresh env's full reset starts every clock at zero
+  fresh = BatchedGateEnv(8, seed=3, training=True)
+  fresh.reset()
+  assert fresh.step_count.tolist() == [0] * 8
+  for env in (run, resumed, fresh):
+    env.close()
+
+
 def test_composer_two_stage_scheme():
   env = make_composer_env(seed=2, training=True)
   angles = [env.reset().observation["gate/angle"][0] for _ in range(3)]

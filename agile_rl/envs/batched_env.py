@@ -126,6 +126,7 @@ class BatchedGateEnv(EnvBase):
     self._sensordata = self._batch.bind("sensordata")
     self._step_count = np.zeros(num_envs, dtype=np.int64)
     self._kept_gate_angle = np.full(num_envs, np.nan)
+    self._resumed_clocks = None  # (clocks, staggered) for the next full reset
     self._warning_count = self._divergence_warnings()
     self._set_seed(seed)
 
@@ -184,9 +185,9 @@ class BatchedGateEnv(EnvBase):
 
   def start_state_dict(self):
     """What draws this env's future start states, as tensors (a checkpoint
-    loads it with weights_only=True): each simulation's numpy MT19937 state
-    and its kept gate angle [rad] (NaN: none yet), with the simulations' seeds
-    that identify the env."""
+    loads it with weights_only=True): each simulation's numpy MT19937 state,
+    its kept gate angle [rad] (NaN: none yet) and its clock (control steps of
+    the running episode), with the simulations' seeds that identify the env."""
     states = [random_state.get_state() for random_state in self._random_states]
     return {
         "simulation_seeds": torch.as_tensor(self.simulation_seeds.astype(np.int64)),
@@ -196,13 +197,19 @@ class BatchedGateEnv(EnvBase):
         "has_gauss": torch.as_tensor([s[3] for s in states], dtype=torch.int64),
         "cached_gaussian": torch.as_tensor([s[4] for s in states], dtype=torch.float64),
         "kept_gate_angle": torch.as_tensor(self._kept_gate_angle.copy()),
+        # the 700-step clocks: a resumed run's episodes then end when the
+        # interrupted run's would have, not all together 700 steps later
+        "clocks": torch.as_tensor(self._step_count.copy()),
+        "clocks_staggered": torch.as_tensor(self._clock_staggered.copy()),
     }
 
   def load_start_state_dict(self, states):
     """Restores `start_state_dict()`, or picks this env's own from a list of
     them (one per worker of a `ParallelEnv`; each worker finds its own by its
     simulations' seeds), so that a resumed run draws the start states the
-    interrupted one would have. Raises ValueError if none matches."""
+    interrupted one would have. The next full reset starts every simulation
+    afresh with its saved clock, so each first episode is truncated when the
+    interrupted one would have been. Raises ValueError if none matches."""
     own = self.simulation_seeds.astype(np.int64)
     for state in ([states] if isinstance(states, dict) else states):
       seeds = state["simulation_seeds"].numpy()
@@ -219,6 +226,9 @@ class BatchedGateEnv(EnvBase):
                               int(state["has_gauss"][i]),
                               float(state["cached_gaussian"][i])))
     self._kept_gate_angle[:] = state["kept_gate_angle"].numpy()
+    if "clocks" in state:  # checkpoints since session 18; applied at the next full reset
+      self._resumed_clocks = (state["clocks"].numpy().copy(),
+                              state["clocks_staggered"].numpy().copy())
 
   def set_ranges(self, ranges):
     """Draws later episodes from `ranges` ("train", "test" or a `StartRanges`).
@@ -295,8 +305,10 @@ class BatchedGateEnv(EnvBase):
       ids = np.arange(self.num_envs)
     else:
       ids = np.flatnonzero(reset.reshape(self.num_envs).cpu().numpy())
+    resumed_clocks = None
     if reset is None:
       self._clock_staggered[:] = False
+      resumed_clocks, self._resumed_clocks = self._resumed_clocks, None
     stagger = ids[(self._step_count[ids] >= termination.MAX_EPISODE_STEPS)
                   & ~self._clock_staggered[ids]] if self._staggered_start else ids[:0]
     if len(ids):
@@ -305,6 +317,8 @@ class BatchedGateEnv(EnvBase):
       self._step_count[stagger] = self._clock_random.integers(
           0, termination.MAX_EPISODE_STEPS, len(stagger))
       self._clock_staggered[stagger] = True
+    if resumed_clocks is not None:
+      self._step_count[:], self._clock_staggered[:] = resumed_clocks
     false = torch.zeros((self.num_envs, 1), dtype=torch.bool,
                         device=self.device)
     return self._output(false, false)

@@ -107,6 +107,13 @@ class _SuccessCurriculum:
       return self._change_level(self.level - self.step)
     return False
 
+  def restart_window(self):
+    """Forgets the window's episodes and skips the next `settle` iterations:
+    a resumed run's first episodes are cut short by the interrupted run's
+    clocks (`BatchedGateEnv.load_start_state_dict`) and do not judge."""
+    self._successes, self._episodes = [], []
+    self._settling = self.settle
+
   def _change_level(self, level):
     level = min(self.final, max(self.first_level, level))
     self.level = round(level, 9)  # ten steps of 0.1 make 1.0, not 0.9999...
