@@ -53,6 +53,13 @@ with these changes, each measured in docs/learning.md (runs 2b-6b):
   27.9 % success), with the patience the full ranges came at 34.9 M
   (run 8a, 43.4 %; seed 0, run 7a, was measured without it: one of its
   promotions would have come 2.3 M steps sooner);
+- a level judged by its faster swings (`--curriculum-judge-from 0.5`): only
+  the ended episodes whose gate start angle |theta0| is at least half the
+  level's bound count towards its 40 %, so the slow swings of the levels
+  before, most of a level's episodes, no longer carry a promotion that the
+  new ones would not earn. Seed 0: 83.7 % at 40 M (run 18b) against 34.9 %
+  (run 17a) and 23.0 % (run 18a, the closed-form KL); seed 1: 61.8 % at 40 M
+  (run 18c) against 34.0 % (run 16b): two seeds of two for it;
 - fixed observation scales (`--observation-scales fixed`): the running
   statistics of a curriculum run are those of its still-gate start, and clip
   the gate's speed later; with fixed ones every level came three times sooner;
@@ -83,7 +90,7 @@ run (3c), fixed scales in the next (3d), value normalisation in 4b, the fast
 rate loop in 6a, the gated target term in 6b, the narrowing passage in 7a,
 the patience in 8a, the ghost target in 9c, the mirror in 12b-15a (the
 default since session 15), the held sync terms in 15b-17a (since session
-17); the first three are not ablated one by one, and the last four were
+17), the faster-half judging in 18b-18c (since session 18); the first three are not ablated one by one, and the last four were
 measured with the fast loop only.
 """
 
@@ -93,7 +100,7 @@ if __name__ == "__main__":
   main("ppo_sync_plus", reward="sync_through_held", rate_d_gains=(0.0, 0.0, 0.0),
        curriculum="start_state", curriculum_passage_opening=0.1,
        curriculum_start=0.0, curriculum_step=0.1, curriculum_promote_at=0.4,
-       curriculum_patience_frames=8_000_000,
+       curriculum_patience_frames=8_000_000, curriculum_judge_from=0.5,
        curriculum_ghost_gate=True, curriculum_ghost_target=True,
        observation_scales="fixed",
        clip_grad_separately=True, privileged_critic=True, normalize_value=True,

@@ -82,7 +82,8 @@ def test_sync_plus_recipe_runs_its_curriculum(tmp_path):
   """ppo_sync_plus's real path: reward sync_through_held with the fast rate loop,
   the start curriculum at its first level with the ghost gate (r_target
   paid before the passage there, so it is logged) and the passage narrowing
-  with its levels (0.205 m at the first), fixed scales, separate clipping,
+  with its levels (0.205 m at the first), the level judged by its faster
+  half, fixed scales, separate clipping,
   the privileged critic, value normalisation and the mirror-symmetric
   networks, all logged and checkpointed."""
   result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "1024")
@@ -98,6 +99,7 @@ def test_sync_plus_recipe_runs_its_curriculum(tmp_path):
   assert state["critic"]["module.value_norm.count"] == 1024
   assert state["curriculum"]["level"] == 0.0
   assert state["config"]["curriculum_patience_frames"] == 8_000_000
+  assert state["config"]["curriculum_judge_from"] == 0.5
   assert state["config"]["curriculum_ghost_target"]
   assert state["curriculum"]["iterations_at_level"] == 2
   scalars = os.path.join(tmp_path, "ppo_sync_plus_s0", "scalars", "train")
