@@ -204,6 +204,21 @@ def test_resumed_clocks_end_episodes_when_the_interrupted_run_would():
     env.close()
 
 
+def test_resumed_clocks_reach_parallel_workers():
+  """The same through `make_base_env`'s ParallelEnv: each worker takes its
+  own saved clocks at the resumed env's first reset."""
+  run, resumed = (make_base_env(8, 2, seed=3, training=True) for _ in range(2))
+  td = run.reset()
+  for _ in range(7):
+    td["action"] = torch.full((2, 4, 4), HOVER_ROTOR_THRUST, dtype=torch.float64)
+    td = run.step(td)["next"]
+  load_start_state_dicts(resumed, start_state_dicts(run))
+  resumed.reset()
+  assert [list(c) for c in resumed.step_count()] == [[7] * 4, [7] * 4]
+  for env in (run, resumed):
+    env.close()
+
+
 def test_composer_two_stage_scheme():
   env = make_composer_env(seed=2, training=True)
   angles = [env.reset().observation["gate/angle"][0] for _ in range(3)]

@@ -305,9 +305,10 @@ class BatchedGateEnv(EnvBase):
       ids = np.arange(self.num_envs)
     else:
       ids = np.flatnonzero(reset.reshape(self.num_envs).cpu().numpy())
-    resumed_clocks = None
     if reset is None:
       self._clock_staggered[:] = False
+    resumed_clocks = None
+    if len(ids) == self.num_envs:  # a full reset (a ParallelEnv worker's mask is all True)
       resumed_clocks, self._resumed_clocks = self._resumed_clocks, None
     stagger = ids[(self._step_count[ids] >= termination.MAX_EPISODE_STEPS)
                   & ~self._clock_staggered[ids]] if self._staggered_start else ids[:0]
