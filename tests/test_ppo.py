@@ -30,6 +30,14 @@ def run_recipe(name, run_dir, *args):
       env=env, capture_output=True, text=True, timeout=600)
 
 
+def train_scalars(run_dir, name, scalar):
+  """A run's logged train/<scalar> as (frames, value) rows."""
+  path = os.path.join(run_dir, name, "scalars", "train", f"{scalar}.csv")
+  with open(path) as file:
+    return [(int(line.split(",")[0]), float(line.split(",")[1]))
+            for line in file if line.strip()]
+
+
 def frames_logged(run_dir, name):
   path = os.path.join(run_dir, name, "scalars", "train", "kl.csv")
   with open(path) as file:
@@ -136,10 +144,8 @@ def test_curriculum_judges_the_levels_faster_swings(tmp_path):
                       "--curriculum-start", "0.5", "--curriculum-judge-from", "0.5",
                       "--logger", "csv")
   assert result.returncode == 0, result.stderr[-3000:]
-  scalars = os.path.join(tmp_path, "ppo_sync_plus_s0", "scalars", "train")
-  def logged(name):
-    with open(os.path.join(scalars, f"{name}.csv")) as file:
-      return [float(line.split(",")[1]) for line in file]
+  def logged(scalar):
+    return [value for _, value in train_scalars(tmp_path, "ppo_sync_plus_s0", scalar)]
   ended, judged = logged("episodes_ended"), logged("episodes_judged")
   assert len(ended) == len(judged) == 8
   assert all(j <= e for e, j in zip(ended, judged)), (ended, judged)
@@ -156,10 +162,8 @@ def test_curriculum_patience_promotes_without_successes(tmp_path):
                       "--curriculum-patience-frames", "600",
                       "--curriculum-ghost-target", "true", "--logger", "csv")
   assert result.returncode == 0, result.stderr[-3000:]
-  scalars = os.path.join(tmp_path, "ppo_sync_plus_s0", "scalars", "train")
-  def logged(name):
-    with open(os.path.join(scalars, f"{name}.csv")) as file:
-      return [float(line.split(",")[1]) for line in file]
+  def logged(scalar):
+    return [value for _, value in train_scalars(tmp_path, "ppo_sync_plus_s0", scalar)]
   assert logged("curriculum_level") == pytest.approx([0.0, 0.1, 0.1, 0.2])
   target = logged("reward_target_after_passage")
   assert min(target[:2]) > 0.01 and target[2:] == [0.0, 0.0], target
@@ -514,17 +518,13 @@ def test_recipe_adapts_the_learning_rate_to_the_scheduled_kl_target(tmp_path):
                       "--kl-target-final", "0.001", "--kl-decay-start", "0",
                       "--logger", "csv")
   assert result.returncode == 0, result.stderr[-3000:]
-  folder = os.path.join(tmp_path, "ppo_sync_s0", "scalars", "train")
-  def column(name):
-    with open(os.path.join(folder, f"{name}.csv")) as file:
-      return [[float(x) for x in line.split(",")] for line in file if line.strip()]
-  targets = column("kl_target")
+  targets = train_scalars(tmp_path, "ppo_sync_s0", "kl_target")
   config = PPOConfig(total_frames=2048, kl_target_final=0.001, kl_decay_start=0)
   assert [t for _, t in targets] == pytest.approx(
       [config.kl_target_at(frames) for frames, _ in targets])
   assert targets[0][1] > targets[-1][1] == pytest.approx(0.001)
   # rl-games' rule against each iteration's own target
-  lrs, kls = column("lr"), column("kl")
+  lrs, kls = (train_scalars(tmp_path, "ppo_sync_s0", scalar) for scalar in ("lr", "kl"))
   for (_, lr_before), (_, lr), (_, kl), (_, target) in zip(
       [[0, 1e-3]] + lrs[:-1], lrs, kls, targets):
     expected = (lr_before / 1.5 if kl > 2 * target else
