@@ -60,6 +60,11 @@ with these changes, each measured in docs/learning.md (runs 2b-6b):
   new ones would not earn. Seed 0: 83.7 % at 40 M (run 18b) against 34.9 %
   (run 17a) and 23.0 % (run 18a, the closed-form KL); seed 1: 61.8 % at 40 M
   (run 18c) against 34.0 % (run 16b): two seeds of two for it;
+- 40.0 M env steps (`--total-frames 40009728`, 1221 iterations), not the
+  thesis's 65.5 M: five runs went on from a 40 M checkpoint to 65.5 M and all
+  five ended below their start (runs 16a, 16c, 17b, 17d, 19b; 18b's 83.7 %
+  fell to 69.4 %), with the aim at the ring drifting off its centre;
+  `--total-frames 65536000` for the whole budget;
 - fixed observation scales (`--observation-scales fixed`): the running
   statistics of a curriculum run are those of its still-gate start, and clip
   the gate's speed later; with fixed ones every level came three times sooner;
@@ -90,7 +95,8 @@ run (3c), fixed scales in the next (3d), value normalisation in 4b, the fast
 rate loop in 6a, the gated target term in 6b, the narrowing passage in 7a,
 the patience in 8a, the ghost target in 9c, the mirror in 12b-15a (the
 default since session 15), the held sync terms in 15b-17a (since session
-17), the faster-half judging in 18b-18c (since session 18); the first three are not ablated one by one, and the last four were
+17), the faster-half judging in 18b-18c (since session 18), the 40 M
+budget after 19b (since session 19); the first three are not ablated one by one, and the last four were
 measured with the fast loop only.
 """
 
@@ -104,4 +110,5 @@ if __name__ == "__main__":
        curriculum_ghost_gate=True, curriculum_ghost_target=True,
        observation_scales="fixed",
        clip_grad_separately=True, privileged_critic=True, normalize_value=True,
-       actor_hidden=(128, 128), critic_hidden=(128, 128), mirror_symmetric=True)
+       actor_hidden=(128, 128), critic_hidden=(128, 128), mirror_symmetric=True,
+       total_frames=40_009_728)

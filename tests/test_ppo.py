@@ -306,6 +306,20 @@ def test_help_lists_every_option_with_its_doc(capsys):
   assert "succeeded in 77 % against 66 %" in text
 
 
+def test_sync_plus_stops_at_40m_by_default(capsys):
+  # Five runs past 40 M all ended below their 40 M checkpoint (docs/learning.md,
+  # run 19b): the improved recipe's budget is 40.0 M unless asked otherwise.
+  result = subprocess.run(
+      [sys.executable, os.path.join(RECIPES, "ppo_sync_plus.py"), "--help"],
+      env=dict(os.environ, MUJOCO_GL="disable"), capture_output=True, text=True,
+      timeout=120)
+  assert result.returncode == 0, result.stderr[-2000:]
+  text = " ".join(result.stdout.split())
+  assert "--total-frames TOTAL_FRAMES" in text
+  assert "(default 40009728)" in text
+  assert "(default 65536000)" not in text
+
+
 def test_learning_beats_the_random_policy(tmp_path):
   """Target reward, 40 iterations of 256 envs x 32 steps (~2 min on 2 cores):
   the deterministic evaluation's return must clearly beat a random policy's.

@@ -56,7 +56,8 @@ class PPOConfig:
   thesis's 16 steps would halve that with 4x fewer envs than its 4096), and a
   longer stretch of each 700-step episode for GAE before bootstrapping."""
   total_frames: int = 65_536_000
-  """Env steps of the thesis's budget: 1000 iterations x 4096 envs x 16 steps."""
+  """Env steps of the run; the default is the thesis's budget, 1000 iterations x
+  4096 envs x 16 steps (ppo_sync_plus: 40,009,728, docs/learning.md run 19b)."""
   staggered_start: bool = False
   """After each simulation's first truncation, start its next episode at a
   random step of its 700-step clock (`BatchedGateEnv(staggered_start=True)`),
