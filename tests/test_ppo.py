@@ -306,7 +306,7 @@ def test_help_lists_every_option_with_its_doc(capsys):
   assert "succeeded in 77 % against 66 %" in text
 
 
-def test_sync_plus_stops_at_40m_by_default(capsys):
+def test_sync_plus_stops_at_40m_by_default():
   # Five runs past 40 M all ended below their 40 M checkpoint (docs/learning.md,
   # run 19b): the improved recipe's budget is 40.0 M unless asked otherwise.
   result = subprocess.run(
