@@ -96,8 +96,8 @@ rate loop in 6a, the gated target term in 6b, the narrowing passage in 7a,
 the patience in 8a, the ghost target in 9c, the mirror in 12b-15a (the
 default since session 15), the held sync terms in 15b-17a (since session
 17), the faster-half judging in 18b-18c (since session 18), the 40 M
-budget after 19b (since session 19); the first three are not ablated one by one, and the last four were
-measured with the fast loop only.
+budget after 19b (since session 19); the first three are not ablated one by
+one, and the last four were measured with the fast loop only.
 """
 
 from ppo import main

@@ -39,9 +39,7 @@ def train_scalars(run_dir, name, scalar):
 
 
 def frames_logged(run_dir, name):
-  path = os.path.join(run_dir, name, "scalars", "train", "kl.csv")
-  with open(path) as file:
-    return [int(line.split(",")[0]) for line in file if line.strip()]
+  return [frames for frames, _ in train_scalars(run_dir, name, "kl")]
 
 
 @pytest.fixture(scope="module")
