@@ -5,7 +5,7 @@
     python recipes/ppo_sync.py --resume runs/ppo_sync_s0/checkpoint.pt
 
 Read top to bottom: options -> envs and networks -> PPO loss and GAE ->
-(resume) -> loop: collect, GAE, minibatch epochs, learning-rate schedule,
+(resume) -> loop: collect (joining batches at the full ranges), GAE, minibatch epochs, learning-rate schedule,
 observation statistics, logging, evaluation, checkpoints.
 """
 
@@ -237,11 +237,27 @@ def train(config, resume=None, recipe="ppo"):
   progress = tqdm.tqdm(total=config.total_frames, initial=frames, unit="frames",
                        dynamic_ncols=True)
   checkpoint_path = os.path.join(run_dir, "checkpoint.pt")
+  def batches_per_update():
+    # --full-ranges-horizon: a longer stretch of every simulation per update
+    # once the curriculum has widened to the full ranges
+    at_full_ranges = curriculum is None or curriculum.progress >= 1.0
+    if config.full_ranges_horizon and at_full_ranges:
+      return config.full_ranges_horizon // config.horizon
+    return 1
+  pending = []  # collected batches not yet trained on
   start = time.perf_counter()
   try:
     for batch in collector:
       iteration += 1
       frames += batch.numel()
+      last = frames >= config.total_frames
+      pending.append(batch)
+      if len(pending) < batches_per_update() and not (last or stop["requested"]):
+        continue  # the same policy collects the next stretch of time
+      # consecutive [num_envs, horizon] batches: one [num_envs, k * horizon]
+      joined = len(pending)
+      batch = pending[0] if joined == 1 else torch.cat(pending, dim=-1)
+      pending = []
       collected = time.perf_counter()
 
       # --- GAE, then minibatch epochs --------------------------------------
@@ -261,7 +277,7 @@ def train(config, resume=None, recipe="ppo"):
       kls, sampled_kls, losses = [], [], {"objective": [], "critic": []}
       grad_norms = {"actor": [], "critic": []}  # before clipping
       for _ in range(config.epochs):
-        for index in torch.randperm(data.numel()).split(config.minibatch_size):
+        for index in torch.randperm(data.numel()).split(config.minibatch_size * joined):
           minibatch = data[index]
           out = loss_module(minibatch)
           total = out["loss_objective"] + out["loss_critic"] * value_scale
@@ -375,8 +391,9 @@ def train(config, resume=None, recipe="ppo"):
                            success=f"{values.get('train/success_rate', 0):.1%}")
 
       # --- evaluation and checkpoints -------------------------------------------
-      last = frames >= config.total_frames
-      if config.eval_every and (iteration % config.eval_every == 0 or last):
+      def every(n):  # this update passed a multiple of n collected batches
+        return n and iteration // n > (iteration - joined) // n
+      if every(config.eval_every) or last:
         evaluations += 1
         video = (config.eval_video_every > 0
                  and evaluations % config.eval_video_every == 0)
@@ -389,7 +406,7 @@ def train(config, resume=None, recipe="ppo"):
         if result["success_rate"] > best_success:
           best_success = result["success_rate"]
           checkpoint(os.path.join(run_dir, "best.pt"))
-      if iteration % config.checkpoint_every == 0 or last or stop["requested"]:
+      if every(config.checkpoint_every) or last or stop["requested"]:
         checkpoint(checkpoint_path)
         if config.keep_checkpoints:  # a copy: serialised once
           kept = os.path.join(run_dir, "checkpoints", f"{frames:012d}.pt")

@@ -279,6 +279,24 @@ def test_bad_checkpoints_give_clear_errors(sync_run, tmp_path):
   assert result.returncode != 0 and "truncated or corrupt" in result.stderr
 
 
+def test_full_ranges_horizon_joins_batches_once_the_curriculum_is_full(tmp_path):
+  """--full-ranges-horizon 32 with 16-step batches: each update trains on two
+  collected batches once the curriculum is at its full ranges. Level 0.9
+  promotes (patience) at the second 512-step batch; from then on an update,
+  and its log row, comes every 1024 steps, and the evaluations stay every
+  two batches (--eval-every 2)."""
+  result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "4096",
+                      "--curriculum-start", "0.9", "--curriculum-patience-frames", "600",
+                      "--full-ranges-horizon", "32", "--logger", "csv")
+  assert result.returncode == 0, result.stderr[-3000:]
+  levels = train_scalars(tmp_path, "ppo_sync_plus_s0", "curriculum_level")
+  assert [frames for frames, _ in levels] == [512, 1024, 2048, 3072, 4096]
+  assert [level for _, level in levels] == pytest.approx([0.9, 1.0, 1.0, 1.0, 1.0])
+  path = os.path.join(tmp_path, "ppo_sync_plus_s0", "scalars", "eval", "success_rate.csv")
+  with open(path) as file:
+    assert [int(line.split(",")[0]) for line in file] == [1024, 2048, 3072, 4096]
+
+
 def test_bad_options_are_refused_before_anything_runs(tmp_path):
   result = run_recipe("ppo_sync", tmp_path, "--reward", "dense")
   assert result.returncode == 2
@@ -288,6 +306,9 @@ def test_bad_options_are_refused_before_anything_runs(tmp_path):
   assert result.returncode == 2 and "minibatch_size=300" in result.stderr
   result = run_recipe("ppo_sync", tmp_path, "--curriculum-judge-from", "0.5")
   assert result.returncode == 2 and "curriculum_judge_from=0.5 needs a curriculum" in result.stderr
+  result = run_recipe("ppo_sync", tmp_path, "--full-ranges-horizon", "24")
+  assert result.returncode == 2
+  assert "full_ranges_horizon=24; allowed values: 0 (off) or a multiple of horizon=16" in result.stderr
 
 
 def test_help_lists_every_option_with_its_doc(capsys):

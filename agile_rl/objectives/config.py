@@ -55,6 +55,15 @@ class PPOConfig:
   """Control steps per env per iteration: 1024 x 32 = 32768 samples a batch (the
   thesis's 16 steps would halve that with 4x fewer envs than its 4096), and a
   longer stretch of each 700-step episode for GAE before bootstrapping."""
+  full_ranges_horizon: int = 0
+  """Beyond the thesis: control steps per env of a PPO update once the
+  curriculum is at its full ranges (without a curriculum: throughout); 0 keeps
+  `horizon`. A multiple of `horizon`: that many consecutive collected batches
+  are joined along time before GAE, which is the batch a collection of this
+  horizon gives, and the minibatches grow with it (as many an epoch). 64 with
+  the default 1024 envs: 65536 samples an update, as run 19d's resume from
+  40 M (docs/learning.md), which rose to 90.5 % where 32768 fell to 71.5 %.
+  eval_every and checkpoint_every still count batches of `horizon`."""
   total_frames: int = 65_536_000
   """Env steps of the run; the default is the thesis's budget, 1000 iterations x
   4096 envs x 16 steps (ppo_sync_plus: 40,009,728, docs/learning.md run 19b)."""
@@ -279,6 +288,11 @@ class PPOConfig:
     if self.curriculum != "none" and self.num_workers != 1:
       raise ValueError(f"curriculum={self.curriculum!r} needs num_workers=1 "
                        f"(got {self.num_workers})")
+    if (self.full_ranges_horizon < 0
+        or self.full_ranges_horizon % self.horizon):
+      raise ValueError(
+          f"full_ranges_horizon={self.full_ranges_horizon!r}; allowed values: "
+          f"0 (off) or a multiple of horizon={self.horizon}")
     if self.frames_per_batch % self.minibatch_size:
       raise ValueError(
           f"minibatch_size={self.minibatch_size} does not divide the batch of "
