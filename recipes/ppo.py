@@ -5,8 +5,9 @@
     python recipes/ppo_sync.py --resume runs/ppo_sync_s0/checkpoint.pt
 
 Read top to bottom: options -> envs and networks -> PPO loss and GAE ->
-(resume) -> loop: collect (joining batches at the full ranges), GAE, minibatch epochs, learning-rate schedule,
-observation statistics, logging, evaluation, checkpoints.
+(resume) -> loop: collect (joining batches at the full ranges), GAE,
+minibatch epochs, learning-rate schedule, observation statistics, logging,
+evaluation, checkpoints.
 """
 
 import argparse
@@ -244,6 +245,8 @@ def train(config, resume=None, recipe="ppo"):
     if config.full_ranges_horizon and at_full_ranges:
       return config.full_ranges_horizon // config.horizon
     return 1
+  def passed_multiple(n, joined):  # of n collected batches, in this update
+    return iteration // n > (iteration - joined) // n
   pending = []  # collected batches not yet trained on
   start = time.perf_counter()
   try:
@@ -391,9 +394,7 @@ def train(config, resume=None, recipe="ppo"):
                            success=f"{values.get('train/success_rate', 0):.1%}")
 
       # --- evaluation and checkpoints -------------------------------------------
-      def every(n):  # this update passed a multiple of n collected batches
-        return n and iteration // n > (iteration - joined) // n
-      if every(config.eval_every) or last:
+      if config.eval_every and (passed_multiple(config.eval_every, joined) or last):
         evaluations += 1
         video = (config.eval_video_every > 0
                  and evaluations % config.eval_video_every == 0)
@@ -406,7 +407,8 @@ def train(config, resume=None, recipe="ppo"):
         if result["success_rate"] > best_success:
           best_success = result["success_rate"]
           checkpoint(os.path.join(run_dir, "best.pt"))
-      if every(config.checkpoint_every) or last or stop["requested"]:
+      if (passed_multiple(config.checkpoint_every, joined) or last
+          or stop["requested"]):
         checkpoint(checkpoint_path)
         if config.keep_checkpoints:  # a copy: serialised once
           kept = os.path.join(run_dir, "checkpoints", f"{frames:012d}.pt")

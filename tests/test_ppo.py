@@ -306,6 +306,8 @@ def test_bad_options_are_refused_before_anything_runs(tmp_path):
   assert result.returncode == 2 and "minibatch_size=300" in result.stderr
   result = run_recipe("ppo_sync", tmp_path, "--curriculum-judge-from", "0.5")
   assert result.returncode == 2 and "curriculum_judge_from=0.5 needs a curriculum" in result.stderr
+  result = run_recipe("ppo_sync", tmp_path, "--checkpoint-every", "0")
+  assert result.returncode == 2 and "checkpoint_every=0; allowed values: integers >= 1" in result.stderr
   result = run_recipe("ppo_sync", tmp_path, "--full-ranges-horizon", "24")
   assert result.returncode == 2
   assert "full_ranges_horizon=24; allowed values: 0 (off) or a multiple of horizon=16" in result.stderr

@@ -246,11 +246,14 @@ class PPOConfig:
         raise ValueError(f"{name}={getattr(self, name)!r}; allowed values: "
                          f"{', '.join(map(repr, allowed))}")
     positive = ("num_envs", "num_workers", "horizon", "total_frames", "epochs",
-                "minibatch_size", "eval_episodes")
+                "minibatch_size", "eval_episodes", "checkpoint_every")
     for name in positive:
       if int(getattr(self, name)) < 1:
         raise ValueError(f"{name}={getattr(self, name)!r}; allowed values: "
                          "integers >= 1")
+    if self.eval_every < 0:
+      raise ValueError(f"eval_every={self.eval_every!r}; allowed values: "
+                       "integers >= 0 (0: never)")
     if self.num_envs % self.num_workers:
       raise ValueError(f"num_envs={self.num_envs} is not divisible by "
                        f"num_workers={self.num_workers}")
