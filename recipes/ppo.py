@@ -239,12 +239,10 @@ def train(config, resume=None, recipe="ppo"):
                        dynamic_ncols=True)
   checkpoint_path = os.path.join(run_dir, "checkpoint.pt")
   def batches_per_update():
-    # --full-ranges-horizon: a longer stretch of every simulation per update
-    # once the curriculum has widened to the full ranges
+    # --full-ranges-batches: more samples per update once the curriculum has
+    # widened to the full ranges, where the aim must hold (runs 19d-20b)
     at_full_ranges = curriculum is None or curriculum.progress >= 1.0
-    if config.full_ranges_horizon and at_full_ranges:
-      return config.full_ranges_horizon // config.horizon
-    return 1
+    return config.full_ranges_batches if at_full_ranges else 1
   def passed_multiple(n, joined):  # of n collected batches, in this update
     return iteration // n > (iteration - joined) // n
   pending = []  # collected batches not yet trained on

@@ -279,15 +279,34 @@ def test_bad_checkpoints_give_clear_errors(sync_run, tmp_path):
   assert result.returncode != 0 and "truncated or corrupt" in result.stderr
 
 
-def test_full_ranges_horizon_joins_batches_once_the_curriculum_is_full(tmp_path):
-  """--full-ranges-horizon 32 with 16-step batches: each update trains on two
-  collected batches once the curriculum is at its full ranges. Level 0.9
-  promotes (patience) at the second 512-step batch; from then on an update,
-  and its log row, comes every 1024 steps, and the evaluations stay every
-  two batches (--eval-every 2)."""
+def test_checkpoints_with_the_options_first_name_still_load(sync_run, tmp_path):
+  # Runs 20b and 20c were written as full_ranges_horizon (control steps per
+  # update): 32 with 16-step batches is full_ranges_batches 2.
+  state = load_checkpoint(os.path.join(sync_run, "ppo_sync_s0", "checkpoint.pt"))
+  state["config"].pop("full_ranges_batches")
+  state["config"]["full_ranges_horizon"] = 32
+  old = tmp_path / "old.pt"
+  save_checkpoint(old, state)
+  assert load_checkpoint(old)["config"]["full_ranges_batches"] == 2
+  exported = tmp_path / "old_policy.pt"
+  export_policy(old, exported)
+  policy = read_policy(exported)  # a policy file of the first name, too
+  policy["config"].pop("full_ranges_batches")
+  policy["config"]["full_ranges_horizon"] = 32
+  save_checkpoint(exported, policy)
+  assert read_policy(exported)["config"]["full_ranges_batches"] == 2
+  load_policy(exported)  # builds its PPOConfig
+
+
+def test_full_ranges_batches_join_once_the_curriculum_is_full(tmp_path):
+  """--full-ranges-batches 2: each update trains on two collected batches
+  once the curriculum is at its full ranges. Level 0.9 promotes (patience)
+  at the second 512-step batch; from then on an update, and its log row,
+  comes every 1024 steps, and the evaluations stay every two batches
+  (--eval-every 2)."""
   result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "4096",
                       "--curriculum-start", "0.9", "--curriculum-patience-frames", "600",
-                      "--full-ranges-horizon", "32", "--logger", "csv")
+                      "--full-ranges-batches", "2", "--logger", "csv")
   assert result.returncode == 0, result.stderr[-3000:]
   levels = train_scalars(tmp_path, "ppo_sync_plus_s0", "curriculum_level")
   assert [frames for frames, _ in levels] == [512, 1024, 2048, 3072, 4096]
@@ -308,9 +327,9 @@ def test_bad_options_are_refused_before_anything_runs(tmp_path):
   assert result.returncode == 2 and "curriculum_judge_from=0.5 needs a curriculum" in result.stderr
   result = run_recipe("ppo_sync", tmp_path, "--checkpoint-every", "0")
   assert result.returncode == 2 and "checkpoint_every=0; allowed values: integers >= 1" in result.stderr
-  result = run_recipe("ppo_sync", tmp_path, "--full-ranges-horizon", "24")
+  result = run_recipe("ppo_sync", tmp_path, "--full-ranges-batches", "0")
   assert result.returncode == 2
-  assert "full_ranges_horizon=24; allowed values: 0 (off) or a multiple of horizon=16" in result.stderr
+  assert "full_ranges_batches=0; allowed values: integers >= 1" in result.stderr
 
 
 def test_help_lists_every_option_with_its_doc(capsys):

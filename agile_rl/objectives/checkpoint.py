@@ -6,6 +6,8 @@ import tempfile
 
 import torch
 
+from agile_rl.objectives.config import with_current_names
+
 FORMAT = "agile_rl.ppo/1"
 REQUIRED = ("format", "config", "actor", "critic", "optimizer", "iteration",
             "frames", "lr", "torch_rng")
@@ -56,6 +58,7 @@ def load_checkpoint(path, config=None):
   missing = [key for key in REQUIRED if key not in state]
   if missing:
     raise ValueError(f"checkpoint {path!r} lacks {', '.join(missing)}")
+  state["config"] = with_current_names(state["config"])
   if config is not None:
     mine = config.to_dict()
     # a field newer than the checkpoint: it was trained with its default

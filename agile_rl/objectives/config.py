@@ -10,6 +10,17 @@ import typing
 VALUES_BEFORE_OPTION = {"kl_estimate": "sampled"}
 
 
+def with_current_names(values):
+  """A checkpoint's config dict under today's option names. Session 20's
+  first name for full_ranges_batches was full_ranges_horizon, in control
+  steps per update (64 = 2 batches of 32); runs 20b and 20c carry it."""
+  values = dict(values)
+  if "full_ranges_horizon" in values:
+    steps = values.pop("full_ranges_horizon")
+    values["full_ranges_batches"] = max(steps // values.get("horizon", 32), 1)
+  return values
+
+
 @dataclasses.dataclass
 class PPOConfig:
   # --- task -------------------------------------------------------------------
@@ -55,15 +66,15 @@ class PPOConfig:
   """Control steps per env per iteration: 1024 x 32 = 32768 samples a batch (the
   thesis's 16 steps would halve that with 4x fewer envs than its 4096), and a
   longer stretch of each 700-step episode for GAE before bootstrapping."""
-  full_ranges_horizon: int = 0
-  """Beyond the thesis: control steps per env of a PPO update once the
-  curriculum is at its full ranges (without a curriculum: throughout); 0 keeps
-  `horizon`. A multiple of `horizon`: that many consecutive collected batches
-  are joined along time before GAE, which is the batch a collection of this
-  horizon gives, and the minibatches grow with it (as many an epoch). 64 with
-  the default 1024 envs: 65536 samples an update, as run 19d's resume from
-  40 M (docs/learning.md), which rose to 90.5 % where 32768 fell to 71.5 %.
-  eval_every and checkpoint_every still count batches of `horizon`."""
+  full_ranges_batches: int = 1
+  """Beyond the thesis: collected batches (num_envs x horizon each) per PPO
+  update once the curriculum is at its full ranges (without a curriculum:
+  throughout). k > 1 joins k consecutive batches along time before GAE, the
+  batch a collection of k x horizon steps gives, and the minibatches grow k
+  times (as many an epoch). 2 with the default 1024 x 32: 65536 samples an
+  update, the thesis's 4096 x 16; from a 40 M checkpoint it rose to 89-91 %
+  where 32768 fell (docs/learning.md, runs 19d-20b). eval_every and
+  checkpoint_every still count collected batches."""
   total_frames: int = 65_536_000
   """Env steps of the run; the default is the thesis's budget, 1000 iterations x
   4096 envs x 16 steps (ppo_sync_plus: 40,009,728, docs/learning.md run 19b)."""
@@ -246,7 +257,8 @@ class PPOConfig:
         raise ValueError(f"{name}={getattr(self, name)!r}; allowed values: "
                          f"{', '.join(map(repr, allowed))}")
     positive = ("num_envs", "num_workers", "horizon", "total_frames", "epochs",
-                "minibatch_size", "eval_episodes", "checkpoint_every")
+                "minibatch_size", "eval_episodes", "checkpoint_every",
+                "full_ranges_batches")
     for name in positive:
       if int(getattr(self, name)) < 1:
         raise ValueError(f"{name}={getattr(self, name)!r}; allowed values: "
@@ -291,11 +303,6 @@ class PPOConfig:
     if self.curriculum != "none" and self.num_workers != 1:
       raise ValueError(f"curriculum={self.curriculum!r} needs num_workers=1 "
                        f"(got {self.num_workers})")
-    if (self.full_ranges_horizon < 0
-        or self.full_ranges_horizon % self.horizon):
-      raise ValueError(
-          f"full_ranges_horizon={self.full_ranges_horizon!r}; allowed values: "
-          f"0 (off) or a multiple of horizon={self.horizon}")
     if self.frames_per_batch % self.minibatch_size:
       raise ValueError(
           f"minibatch_size={self.minibatch_size} does not divide the batch of "

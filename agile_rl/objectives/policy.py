@@ -12,7 +12,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from agile_rl.objectives.checkpoint import (FORMAT, load_checkpoint, read_state,
                                             save_checkpoint)
-from agile_rl.objectives.config import PPOConfig
+from agile_rl.objectives.config import PPOConfig, with_current_names
 from agile_rl.objectives.networks import make_actor_critic
 from agile_rl.transforms.ctbr import D_GAINS, OMEGA_MAX
 
@@ -121,6 +121,7 @@ def read_policy(path):
     missing = [key for key in POLICY_KEYS if key not in state]
     if missing:
       raise ValueError(f"policy file {str(path)!r} lacks {', '.join(missing)}")
+    state["config"] = with_current_names(state["config"])
     return state
   if isinstance(state, dict) and state.get("format") == FORMAT:
     return load_checkpoint(path)
