@@ -60,6 +60,15 @@ with these changes, each measured in docs/learning.md (runs 2b-6b):
   new ones would not earn. Seed 0: 83.7 % at 40 M (run 18b) against 34.9 %
   (run 17a) and 23.0 % (run 18a, the closed-form KL); seed 1: 61.8 % at 40 M
   (run 18c) against 34.0 % (run 16b): two seeds of two for it;
+- twice the batch at the full ranges (`--full-ranges-batches 2`): once the
+  curriculum has widened to the full ranges, each update trains on two
+  consecutive collected batches, 65536 samples (the thesis's 4096 x 16),
+  in minibatches of 16384. Seed 0 from scratch: 95.0 % success, 0.2 %
+  crashed at 39.3 M (run 20c, 45.5 min; 63.9 % on the test ranges) against
+  83.7 % and 3.9 % with the batch of the levels throughout (run 18b, 40 M).
+  Resumed from a 40 M checkpoint to 65.5 M it ended at 89.0 % (seed 0,
+  runs 19d-20a) and 89.2 % (seed 2, run 20b) where the recipe's batch fell
+  to 69.4 % and 76.8 % (runs 19b, 16c);
 - 40.0 M env steps (`--total-frames 40009728`, 1221 iterations), not the
   thesis's 65.5 M: five runs went on from a 40 M checkpoint to 65.5 M and all
   five ended below their start (runs 16a, 16c, 17b, 17d, 19b; 18b's 83.7 %
@@ -96,7 +105,8 @@ rate loop in 6a, the gated target term in 6b, the narrowing passage in 7a,
 the patience in 8a, the ghost target in 9c, the mirror in 12b-15a (the
 default since session 15), the held sync terms in 15b-17a (since session
 17), the faster-half judging in 18b-18c (since session 18), the 40 M
-budget after 19b (since session 19); the first three are not ablated one by
+budget after 19b (since session 19), the larger batch at the full ranges
+after 20c (since session 20); the first three are not ablated one by
 one, and the last four were measured with the fast loop only.
 """
 
@@ -111,4 +121,4 @@ if __name__ == "__main__":
        observation_scales="fixed",
        clip_grad_separately=True, privileged_critic=True, normalize_value=True,
        actor_hidden=(128, 128), critic_hidden=(128, 128), mirror_symmetric=True,
-       total_frames=40_009_728)
+       full_ranges_batches=2, total_frames=40_009_728)

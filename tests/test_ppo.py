@@ -2,6 +2,7 @@
 
 import glob
 import os
+import re
 import subprocess
 import sys
 
@@ -346,7 +347,7 @@ def test_help_lists_every_option_with_its_doc(capsys):
   assert "succeeded in 77 % against 66 %" in text
 
 
-def test_sync_plus_stops_at_40m_by_default():
+def test_sync_plus_budget_and_batch_defaults():
   # Five runs past 40 M all ended below their 40 M checkpoint (docs/learning.md,
   # run 19b): the improved recipe's budget is 40.0 M unless asked otherwise.
   result = subprocess.run(
@@ -358,6 +359,10 @@ def test_sync_plus_stops_at_40m_by_default():
   assert "--total-frames TOTAL_FRAMES" in text
   assert "(default 40009728)" in text
   assert "(default 65536000)" not in text
+  # and trains on twice the batch once the curriculum is at the full ranges
+  # (run 20c: 95.0 % at 39.3 M against 18b's 83.7 %)
+  match = re.search(r"--full-ranges-batches FULL_RANGES_BATCHES .*?\(default (\d+)\)", text)
+  assert match and match.group(1) == "2", text[-500:]
 
 
 def test_learning_beats_the_random_policy(tmp_path):
