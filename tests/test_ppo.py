@@ -31,16 +31,16 @@ def run_recipe(name, run_dir, *args):
       env=env, capture_output=True, text=True, timeout=600)
 
 
-def train_scalars(run_dir, name, scalar):
-  """A run's logged train/<scalar> as (frames, value) rows."""
-  path = os.path.join(run_dir, name, "scalars", "train", f"{scalar}.csv")
+def logged_scalars(run_dir, name, scalar, group="train"):
+  """A run's logged <group>/<scalar> ("train" or "eval") as (frames, value) rows."""
+  path = os.path.join(run_dir, name, "scalars", group, f"{scalar}.csv")
   with open(path) as file:
     return [(int(line.split(",")[0]), float(line.split(",")[1]))
             for line in file if line.strip()]
 
 
 def frames_logged(run_dir, name):
-  return [frames for frames, _ in train_scalars(run_dir, name, "kl")]
+  return [frames for frames, _ in logged_scalars(run_dir, name, "kl")]
 
 
 @pytest.fixture(scope="module")
@@ -129,10 +129,8 @@ def test_curriculum_narrows_the_passage_opening(tmp_path):
                       "--curriculum-start", "1.0", "--curriculum-passage-opening",
                       "0.12", "--logger", "csv")
   assert result.returncode == 0, result.stderr[-3000:]
-  path = os.path.join(tmp_path, "ppo_sync_plus_s0", "scalars", "train",
-                      "passage_opening.csv")
-  with open(path) as file:
-    assert [float(line.split(",")[1]) for line in file] == pytest.approx([0.12])
+  openings = logged_scalars(tmp_path, "ppo_sync_plus_s0", "passage_opening")
+  assert [opening for _, opening in openings] == pytest.approx([0.12])
 
 
 def test_curriculum_judges_the_levels_faster_swings(tmp_path):
@@ -144,7 +142,7 @@ def test_curriculum_judges_the_levels_faster_swings(tmp_path):
                       "--logger", "csv")
   assert result.returncode == 0, result.stderr[-3000:]
   def logged(scalar):
-    return [value for _, value in train_scalars(tmp_path, "ppo_sync_plus_s0", scalar)]
+    return [value for _, value in logged_scalars(tmp_path, "ppo_sync_plus_s0", scalar)]
   ended, judged = logged("episodes_ended"), logged("episodes_judged")
   assert len(ended) == len(judged) == 8
   assert all(j <= e for e, j in zip(ended, judged)), (ended, judged)
@@ -162,7 +160,7 @@ def test_curriculum_patience_promotes_without_successes(tmp_path):
                       "--curriculum-ghost-target", "true", "--logger", "csv")
   assert result.returncode == 0, result.stderr[-3000:]
   def logged(scalar):
-    return [value for _, value in train_scalars(tmp_path, "ppo_sync_plus_s0", scalar)]
+    return [value for _, value in logged_scalars(tmp_path, "ppo_sync_plus_s0", scalar)]
   assert logged("curriculum_level") == pytest.approx([0.0, 0.1, 0.1, 0.2])
   target = logged("reward_target_after_passage")
   assert min(target[:2]) > 0.01 and target[2:] == [0.0, 0.0], target
@@ -170,15 +168,10 @@ def test_curriculum_patience_promotes_without_successes(tmp_path):
 
 
 def test_first_minibatch_kl_is_zero(sync_run):
-  path = os.path.join(sync_run, "ppo_sync_s0", "scalars", "train",
-                      "kl_first_minibatch.csv")
-  with open(path) as file:
-    kls = [float(line.split(",")[1]) for line in file if line.strip()]
+  kls = [kl for _, kl in logged_scalars(sync_run, "ppo_sync_s0", "kl_first_minibatch")]
   assert len(kls) >= 4 and max(abs(k) for k in kls) < 1e-5
   # torchrl's sampled estimate is logged beside the closed form the schedule reads
-  path = os.path.join(sync_run, "ppo_sync_s0", "scalars", "train", "kl_sampled.csv")
-  with open(path) as file:
-    assert len([line for line in file if line.strip()]) == len(kls)
+  assert len(logged_scalars(sync_run, "ppo_sync_s0", "kl_sampled")) == len(kls)
 
 
 def test_load_policy_works_for_any_num_envs(sync_run):
@@ -309,12 +302,11 @@ def test_full_ranges_batches_join_once_the_curriculum_is_full(tmp_path):
                       "--curriculum-start", "0.9", "--curriculum-patience-frames", "600",
                       "--full-ranges-batches", "2", "--logger", "csv")
   assert result.returncode == 0, result.stderr[-3000:]
-  levels = train_scalars(tmp_path, "ppo_sync_plus_s0", "curriculum_level")
+  levels = logged_scalars(tmp_path, "ppo_sync_plus_s0", "curriculum_level")
   assert [frames for frames, _ in levels] == [512, 1024, 2048, 3072, 4096]
   assert [level for _, level in levels] == pytest.approx([0.9, 1.0, 1.0, 1.0, 1.0])
-  path = os.path.join(tmp_path, "ppo_sync_plus_s0", "scalars", "eval", "success_rate.csv")
-  with open(path) as file:
-    assert [int(line.split(",")[0]) for line in file] == [1024, 2048, 3072, 4096]
+  evaluations = logged_scalars(tmp_path, "ppo_sync_plus_s0", "success_rate", "eval")
+  assert [frames for frames, _ in evaluations] == [1024, 2048, 3072, 4096]
 
 
 def test_bad_options_are_refused_before_anything_runs(tmp_path):
@@ -377,10 +369,7 @@ def test_learning_beats_the_random_policy(tmp_path):
       "--minibatch-size", "2048", "--total-frames", "327680", "--eval-every",
       "1000", "--eval-episodes", "128", "--logger", "csv")
   assert result.returncode == 0, result.stderr[-3000:]
-  path = os.path.join(tmp_path, "ppo_target_s0", "scalars", "eval",
-                      "episode_return.csv")
-  with open(path) as file:
-    trained_return = float(file.read().strip().splitlines()[-1].split(",")[1])
+  _, trained_return = logged_scalars(tmp_path, "ppo_target_s0", "episode_return", "eval")[-1]
   assert trained_return > 3 * random_return, (trained_return, random_return)
 
 
@@ -577,13 +566,13 @@ def test_recipe_adapts_the_learning_rate_to_the_scheduled_kl_target(tmp_path):
                       "--kl-target-final", "0.001", "--kl-decay-start", "0",
                       "--logger", "csv")
   assert result.returncode == 0, result.stderr[-3000:]
-  targets = train_scalars(tmp_path, "ppo_sync_s0", "kl_target")
+  targets = logged_scalars(tmp_path, "ppo_sync_s0", "kl_target")
   config = PPOConfig(total_frames=2048, kl_target_final=0.001, kl_decay_start=0)
   assert [t for _, t in targets] == pytest.approx(
       [config.kl_target_at(frames) for frames, _ in targets])
   assert targets[0][1] > targets[-1][1] == pytest.approx(0.001)
   # rl-games' rule against each iteration's own target
-  lrs, kls = (train_scalars(tmp_path, "ppo_sync_s0", scalar) for scalar in ("lr", "kl"))
+  lrs, kls = (logged_scalars(tmp_path, "ppo_sync_s0", scalar) for scalar in ("lr", "kl"))
   for (_, lr_before), (_, lr), (_, kl), (_, target) in zip(
       [[0, 1e-3]] + lrs[:-1], lrs, kls, targets):
     expected = (lr_before / 1.5 if kl > 2 * target else

@@ -10,17 +10,6 @@ import typing
 VALUES_BEFORE_OPTION = {"kl_estimate": "sampled"}
 
 
-def with_current_names(values):
-  """A checkpoint's config dict under today's option names. Session 20's
-  first name for full_ranges_batches was full_ranges_horizon, in control
-  steps per update (64 = 2 batches of 32); runs 20b and 20c carry it."""
-  values = dict(values)
-  if "full_ranges_horizon" in values:
-    steps = values.pop("full_ranges_horizon")
-    values["full_ranges_batches"] = max(steps // values.get("horizon", 32), 1)
-  return values
-
-
 @dataclasses.dataclass
 class PPOConfig:
   # --- task -------------------------------------------------------------------
@@ -357,3 +346,15 @@ class PPOConfig:
 
   def to_dict(self):
     return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+
+def with_current_names(values):
+  """A checkpoint's config dict under today's option names. Session 20's
+  first name for full_ranges_batches was full_ranges_horizon, in control
+  steps per update (64 = 2 batches of 32); runs 20b and 20c carry it."""
+  values = dict(values)
+  if "full_ranges_horizon" in values:
+    steps = values.pop("full_ranges_horizon")
+    horizon = values.get("horizon", PPOConfig.horizon)
+    values["full_ranges_batches"] = max(steps // horizon, 1)
+  return values
