@@ -34,7 +34,7 @@ from agile_rl.evaluation import run_episodes, summarize
 from agile_rl.objectives.checkpoint import load_checkpoint, save_checkpoint
 from agile_rl.objectives.config import VALUES_BEFORE_OPTION, PPOConfig
 from agile_rl.objectives.curriculum import CURRICULA
-from agile_rl.objectives.kl import gaussian_kl
+from agile_rl.objectives.kl import LastGaussian, gaussian_kl
 from agile_rl.objectives.networks import GaussianHead, make_actor_critic
 from agile_rl.objectives.policy import DeterministicPolicy
 from agile_rl.transforms.episode import CRASHED, NOT_PASSED, SUCCESS
@@ -98,7 +98,8 @@ def train(config, resume=None, recipe="ppo"):
   curriculum = None
   if config.curriculum != "none":
     options = ({"ghost_gate": config.curriculum_ghost_gate,
-                "ghost_widening": config.curriculum_ghost_widening}
+                "ghost_widening": config.curriculum_ghost_widening,
+                "widen_to": config.curriculum_widen_to or None}
                if config.curriculum == "start_state" else {})
     curriculum = CURRICULA[config.curriculum](
         config.ranges, start=config.curriculum_start, step=config.curriculum_step,
@@ -132,6 +133,7 @@ def train(config, resume=None, recipe="ppo"):
       mirror_symmetric=config.mirror_symmetric, hidden_dtype=config.hidden_dtype)
   value_norm = critic.module.value_norm  # None without normalize_value
   action_head = next(m for m in actor.modules() if isinstance(m, GaussianHead))
+  current_gaussian = LastGaussian(action_head)  # what the loss's pass computed
 
   # --- PPO loss and GAE ------------------------------------------------------
   loss_module = ClipPPOLoss(
@@ -286,10 +288,8 @@ def train(config, resume=None, recipe="ppo"):
             total = total + out["loss_entropy"]
           sampled_kls.append(out["kl_approx"].item())
           if config.kl_estimate == "analytic":  # before the step, as rl-games
-            with torch.no_grad():
-              loc, scale = action_head(minibatch["observation"])
-              kls.append(gaussian_kl(minibatch["loc"], minibatch["scale"],
-                                     loc, scale).item())
+            kls.append(gaussian_kl(minibatch["loc"], minibatch["scale"],
+                                   current_gaussian.loc, current_gaussian.scale).item())
           else:
             kls.append(sampled_kls[-1])
           optimizer.zero_grad()

@@ -139,6 +139,56 @@ def test_ghost_widening_widens_without_collisions_then_solidifies():
     StartCurriculum(ghost_gate=True, ghost_widening=True)
 
 
+def test_widening_to_the_test_ranges_comes_after_the_full_train_ranges():
+  curriculum = StartCurriculum("train", step=0.5, window=1, min_episodes=1,
+                               widen_to="test")
+  seen = []
+  while True:
+    seen.append((curriculum.level, curriculum.progress, curriculum.ranges))
+    if curriculum.done:
+      break
+    assert curriculum.update(1, 1)
+  assert [(level, progress) for level, progress, _ in seen] == [
+      (0.0, 0.0), (0.5, 0.5), (1.0, 1.0), (1.5, 1.0), (2.0, 1.0)]
+  train, test = RANGES["train"], RANGES["test"]
+  assert seen[2][2] == train  # the preset's own levels end at 1
+  halfway = seen[3][2]
+  assert halfway.drone_x == pytest.approx((-3.5, 1.25))  # x widens too
+  assert halfway.drone_y == pytest.approx((-1.5, 1.5))
+  assert halfway.drone_z == pytest.approx((-1.75, 1.25))
+  assert halfway.gate_angle == pytest.approx(test.gate_angle)
+  assert seen[4][2] == test and curriculum.gate_angle_bound == pytest.approx(np.pi / 2)
+  assert not curriculum.update(1, 1)  # the wider preset is the last level
+  with pytest.raises(ValueError, match="exclude each other"):
+    StartCurriculum(ghost_widening=True, widen_to="test")
+  with pytest.raises(ValueError, match="ranges='wide' is not a preset"):
+    StartCurriculum(widen_to="wide")
+  from agile_rl.objectives.config import PPOConfig
+  with pytest.raises(ValueError, match=r"curriculum_widen_to='wide'; allowed values: '' \(none\), 'train', 'test'"):
+    PPOConfig(curriculum="start_state", curriculum_widen_to="wide")
+  with pytest.raises(ValueError, match="curriculum_widen_to='test' needs curriculum='start_state'"):
+    PPOConfig(curriculum="gate_angle", curriculum_widen_to="test")
+  with pytest.raises(ValueError, match="exclude each other"):
+    PPOConfig(curriculum="start_state", curriculum_widen_to="test",
+              curriculum_ghost_widening=True)
+
+
+def test_env_starts_beyond_the_train_ranges_while_widening():
+  curriculum = StartCurriculum("train", step=0.5, window=1, min_episodes=1,
+                               widen_to="test")
+  for _ in range(3):  # 0 -> 0.5 -> 1 -> 1.5: halfway to the test ranges
+    curriculum.update(1, 1)
+  env = BatchedGateEnv(256, ranges="train", training=True, seed=0)
+  env.set_ranges(curriculum.ranges)
+  offset = env.reset()["drone", "position"].numpy() - [0.0, 0.0, 3.0]
+  low, high = curriculum.ranges.drone_low, curriculum.ranges.drone_high
+  assert (offset >= low - 1e-6).all() and (offset <= high + 1e-6).all()
+  train = RANGES["train"]
+  beyond = (offset < train.drone_low) | (offset > train.drone_high)
+  assert beyond.any(axis=0).all()  # starts beyond the train box in x, y and z
+  env.close()
+
+
 def test_demotes_after_a_whole_failing_window_not_below_the_first_level():
   curriculum = StartCurriculum("train", start=0.1, step=0.1, promote_at=0.5,
                                window=2, min_episodes=10, demote_at=0.2)

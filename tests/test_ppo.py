@@ -561,6 +561,41 @@ def test_analytic_kl_is_blind_to_saturated_actions_and_exact_otherwise():
     PPOConfig(kl_estimate="exact")
 
 
+def test_the_loss_forward_pass_gives_the_gaussian_of_the_analytic_kl():
+  from torchrl.envs.utils import ExplorationType, set_exploration_type
+  from torchrl.objectives import ClipPPOLoss
+  from agile_rl.objectives.kl import LastGaussian, gaussian_kl
+  from agile_rl.objectives.networks import GaussianHead, make_actor_critic
+  torch.manual_seed(0)
+  actor, critic, _ = make_actor_critic((32, 32), (32, 32), mirror_symmetric=True)
+  head = next(m for m in actor.modules() if isinstance(m, GaussianHead))
+  batch = TensorDict({"observation": torch.randn(512, 19)}, [512])
+  with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+    actor(batch)  # the collecting policy's loc, scale, action, log-prob
+  batch["advantage"] = torch.randn(512, 1)
+  batch["value_target"] = torch.randn(512, 1)
+  for p in head.mlp.parameters():  # a policy that moved since the collection
+    p.data.add_(0.05 * torch.randn_like(p))
+  current = LastGaussian(head)
+  loss = ClipPPOLoss(actor, critic)
+  out = loss(batch)
+  with torch.no_grad():
+    loc, scale = head(batch["observation"])  # the second pass it replaces
+  torch.testing.assert_close(current.loc, loc)
+  torch.testing.assert_close(current.scale, scale)
+  assert not current.loc.requires_grad
+  kl = gaussian_kl(batch["loc"], batch["scale"], current.loc, current.scale)
+  assert kl > 1e-4 and kl == pytest.approx(
+      gaussian_kl(batch["loc"], batch["scale"], loc, scale).item(), rel=1e-5)
+  # the collecting policy's Gaussian stays in the batch: the loss works on a copy
+  assert not torch.equal(batch["loc"], current.loc)
+  (out["loss_objective"] + out["loss_critic"]).backward()  # the graph is intact
+  assert next(head.mlp.parameters()).grad is not None
+  current.remove()
+  head(batch["observation"][:3])
+  assert current.loc.shape[0] == 512  # removed: the hook keeps nothing more
+
+
 def test_recipe_adapts_the_learning_rate_to_the_scheduled_kl_target(tmp_path):
   result = run_recipe("ppo_sync", tmp_path, "--total-frames", "2048",
                       "--kl-target-final", "0.001", "--kl-decay-start", "0",

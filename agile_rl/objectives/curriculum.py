@@ -13,7 +13,8 @@ the level's faster swings) succeed at the rate `promote_at`, or, with a
   widen together from zero. At level 0 the gate hangs still and the drone
   starts on the gate's axis (y = 0, z = 3 m), so the straight flight to the
   target passes the ring centre and earns the bonus; each level asks for a
-  faster swing and a start further off the axis.
+  faster swing and a start further off the axis. Optionally (`widen_to`)
+  the ranges then widen on to a wider preset's.
 """
 
 import dataclasses
@@ -204,18 +205,31 @@ class StartCurriculum(_SuccessCurriculum):
       it solid in a growing share of the simulations, l - 1, by `step` at each
       promotion: the traversal is learned at every swing without risk, and the
       risk comes by degrees to a policy that already earns the bonus.
+    widen_to: a wider preset ("test" or a `StartRanges`) or None. With one,
+      a second phase of levels, 1 to 2, moves every range (the drone's x
+      included) from the preset's to this one's, a tenth of the way at a
+      step of 0.1: the swing is learned on the preset's starts first, and
+      the wider starts come by degrees to a policy that already passes
+      the ring. `progress` is 1 from level 1 on (the preset's own levels
+      are done there).
   """
 
   def __init__(self, ranges="train", start=0.0, step=0.1, promote_at=0.6,
                window=10, min_episodes=200, settle=0, ghost_gate=False,
-               ghost_widening=False, demote_at=0.0, patience=0, judge_from=0.0):
+               ghost_widening=False, demote_at=0.0, patience=0, judge_from=0.0,
+               widen_to=None):
     if ghost_gate and ghost_widening:
       raise ValueError("curriculum_ghost_gate and curriculum_ghost_widening "
                        "exclude each other; allowed: one of them")
+    if ghost_widening and widen_to is not None:
+      raise ValueError("curriculum_ghost_widening and curriculum_widen_to "
+                       "exclude each other (both use levels 1 to 2); allowed: "
+                       "one of them")
     self.base = start_ranges(ranges)
+    self.widen_to = None if widen_to is None else start_ranges(widen_to)
     self.ghost_gate = bool(ghost_gate)
     self.ghost_widening = bool(ghost_widening)
-    self.final = 2.0 if self.ghost_widening else 1.0
+    self.final = 2.0 if self.ghost_widening or self.widen_to is not None else 1.0
     super().__init__(start, step, promote_at, window, min_episodes, settle,
                      demote_at, patience, judge_from)
 
@@ -226,18 +240,42 @@ class StartCurriculum(_SuccessCurriculum):
     return 0.0 if self.ghost_gate and self.level <= self.first_level else 1.0
 
   @property
+  def progress(self):
+    if self.widen_to is None:
+      return super().progress
+    span = 1.0 - self.first_level  # the preset's own levels end at 1
+    return 1.0 if span <= 0 else min(1.0, (self.level - self.first_level) / span)
+
+  @property
   def range_scale(self):
     """The fraction of the preset's gate-angle and drone y, z ranges in use."""
     return min(1.0, self.level)
 
   @property
+  def widening(self):
+    """With widen_to: how far the ranges have moved from the preset's
+    towards widen_to's, 0 up to level 1, 1 at level 2."""
+    if self.widen_to is None:
+      return 0.0
+    return min(1.0, max(0.0, round(self.level - 1.0, 9)))
+
+  @property
   def gate_angle_bound(self):
     """The current gate start-angle bound [rad]."""
-    return self.range_scale * float(self.base.gate_angle[1])
+    return float(self.ranges.gate_angle[1])
 
   @property
   def ranges(self):
     """The current level's `StartRanges`."""
+    if self.widening > 0:
+      w = self.widening
+      def between(preset, wider):
+        return (preset[0] + w * (wider[0] - preset[0]),
+                preset[1] + w * (wider[1] - preset[1]))
+      return dataclasses.replace(
+          self.base, **{name: between(getattr(self.base, name),
+                                      getattr(self.widen_to, name))
+                        for name in ("gate_angle", "drone_x", "drone_y", "drone_z")})
     scale = self.range_scale
     def scaled(interval):
       return (scale * interval[0], scale * interval[1])

@@ -26,3 +26,24 @@ def gaussian_kl(loc_old, scale_old, loc_new, scale_new):
   per_dimension = 0.5 * (variance_ratio + ((loc_new - loc_old) / scale_new) ** 2
                          - 1.0 - torch.log(variance_ratio))
   return per_dimension.sum(-1).mean()
+
+
+class LastGaussian:
+  """The (loc, scale) a Gaussian head module last returned, detached.
+
+  A forward hook on the head: after the loss's forward pass it holds the
+  current policy's Gaussian for exactly that minibatch, so the closed-form KL
+  needs no second pass of the actor (which took ~11 % of a training run's
+  wall time; py-spy, run 21b). `remove` takes the hook off.
+  """
+
+  def __init__(self, head):
+    self.loc = self.scale = None
+    self._handle = head.register_forward_hook(self._keep)
+
+  def _keep(self, module, inputs, output):
+    loc, scale = output
+    self.loc, self.scale = loc.detach(), scale.detach()
+
+  def remove(self):
+    self._handle.remove()
