@@ -309,6 +309,22 @@ def test_full_ranges_batches_join_once_the_curriculum_is_full(tmp_path):
   assert [frames for frames, _ in evaluations] == [1024, 2048, 3072, 4096]
 
 
+def test_widening_to_the_test_ranges_runs_beyond_the_full_train_ranges(tmp_path):
+  """--curriculum-widen-to test: past level 1 (the train ranges, where the
+  batches are joined) the levels go on to 2, the test ranges, promoted here
+  by the patience (600 steps: two updates)."""
+  result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "4096",
+                      "--curriculum-start", "1.0", "--curriculum-step", "0.5",
+                      "--curriculum-patience-frames", "600",
+                      "--curriculum-widen-to", "test", "--logger", "csv")
+  assert result.returncode == 0, result.stderr[-3000:]
+  levels = logged_scalars(tmp_path, "ppo_sync_plus_s0", "curriculum_level")
+  assert [frames for frames, _ in levels] == [1024, 2048, 3072, 4096]  # joined
+  assert [level for _, level in levels] == pytest.approx([1.0, 1.5, 1.5, 2.0])
+  opening = logged_scalars(tmp_path, "ppo_sync_plus_s0", "passage_opening")
+  assert [value for _, value in opening] == pytest.approx([0.1] * 4)  # last from level 1
+
+
 def test_bad_options_are_refused_before_anything_runs(tmp_path):
   result = run_recipe("ppo_sync", tmp_path, "--reward", "dense")
   assert result.returncode == 2
