@@ -35,6 +35,7 @@ from agile_rl.objectives.checkpoint import load_checkpoint, save_checkpoint
 from agile_rl.objectives.config import VALUES_BEFORE_OPTION, PPOConfig
 from agile_rl.objectives.curriculum import CURRICULA
 from agile_rl.objectives.kl import LastGaussian, gaussian_kl
+from agile_rl.objectives.values import write_state_values
 from agile_rl.objectives.networks import GaussianHead, make_actor_critic
 from agile_rl.objectives.policy import DeterministicPolicy
 from agile_rl.transforms.episode import CRASHED, NOT_PASSED, SUCCESS
@@ -143,8 +144,9 @@ def train(config, resume=None, recipe="ppo"):
       critic_coeff=config.critic_coeff, loss_critic_type="l2",
       normalize_advantage=config.normalize_advantage)
   # GAE bootstraps through truncations ("truncated": 700 steps) and not
-  # through crashes ("terminated").
-  advantage = GAE(gamma=config.gamma, lmbda=config.lmbda, value_network=critic,
+  # through crashes ("terminated"). It reads the values that
+  # write_state_values computes in one critic pass instead of two.
+  advantage = GAE(gamma=config.gamma, lmbda=config.lmbda, value_network=None,
                   average_gae=False)
   optimizer = torch.optim.Adam(loss_module.parameters(), lr=config.lr)
   update_keys = {*loss_module.in_keys, *actor.in_keys, *critic.in_keys,
@@ -265,7 +267,7 @@ def train(config, resume=None, recipe="ppo"):
 
       # --- GAE, then minibatch epochs --------------------------------------
       with torch.no_grad():
-        advantage(batch)
+        advantage(write_state_values(critic, batch))
       if value_norm is not None:
         # rl-games: the statistics take in this batch's targets before the
         # epochs; the value loss is then that of normalised values

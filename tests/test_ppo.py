@@ -17,7 +17,8 @@ from agile_rl.objectives.checkpoint import load_checkpoint, save_checkpoint
 from agile_rl.objectives.config import PPOConfig
 from agile_rl.objectives.policy import average_policies, export_policy, read_policy
 
-RECIPES = os.path.join(os.path.dirname(__file__), os.pardir, "recipes")
+ROOT = os.path.join(os.path.dirname(__file__), os.pardir)
+RECIPES = os.path.join(ROOT, "recipes")
 TINY = ["--num-envs", "32", "--horizon", "16", "--minibatch-size", "256",
         "--eval-every", "2", "--eval-episodes", "8", "--checkpoint-every", "2"]
 
@@ -610,6 +611,43 @@ def test_the_loss_forward_pass_gives_the_gaussian_of_the_analytic_kl():
   current.remove()
   head(batch["observation"][:3])
   assert current.loc.shape[0] == 512  # removed: the hook keeps nothing more
+
+
+def test_one_critic_pass_gives_the_advantages_of_torchrls_two():
+  """write_state_values + GAE(value_network=None), as the recipes run them,
+  against torchrl's GAE with the value network (two passes) on real flights:
+  the shipped policy's, truncated at 700 steps, and a random policy's,
+  which crash; rows of 64 steps, two collected batches joined along time."""
+  from torchrl.collectors import Collector
+  from torchrl.objectives.value import GAE
+  from agile_rl import controller_options
+  from agile_rl.objectives.networks import make_actor_critic
+  from agile_rl.objectives.values import write_state_values
+  policy_file = os.path.join(ROOT, "policies", "sync_plus_full_batch.pt")
+  torch.manual_seed(0)
+  random_actor, critic, _ = make_actor_critic(
+      (32, 32), (32, 32), privileged_critic=True, normalize_value=True,
+      mirror_symmetric=True)
+  def flights(policy, steps, **env_options):
+    collector = Collector(make_env(8, reward="sync_through_held", seed=0, **env_options),
+                          policy, frames_per_batch=8 * steps // 2,
+                          total_frames=8 * steps, auto_register_policy_transforms=False)
+    halves = list(collector)  # two consecutive batches, joined as the recipe does
+    collector.shutdown()
+    return torch.cat(halves, dim=-1)
+  hovering = flights(load_policy(policy_file), 768, **controller_options(policy_file))
+  crashing = flights(random_actor, 256)
+  rows = torch.cat([hovering[:, i * 64:(i + 1) * 64] for i in range(12)]
+                   + [crashing[:, i * 64:(i + 1) * 64] for i in range(4)], 0)
+  assert rows["next", "truncated"].sum() >= 8  # step 700 of each hovering flight
+  assert rows["next", "terminated"].sum() >= 4
+  two_passes = GAE(gamma=0.99, lmbda=0.95, value_network=critic, average_gae=False)
+  from_values = GAE(gamma=0.99, lmbda=0.95, value_network=None, average_gae=False)
+  with torch.no_grad():
+    expected = two_passes(rows.clone())
+    got = from_values(write_state_values(critic, rows.clone()))
+  for key in ("advantage", "value_target", "state_value", ("next", "state_value")):
+    torch.testing.assert_close(got[key], expected[key], rtol=1e-6, atol=1e-5)
 
 
 def test_recipe_adapts_the_learning_rate_to_the_scheduled_kl_target(tmp_path):
