@@ -100,7 +100,8 @@ def train(config, resume=None, recipe="ppo"):
   if config.curriculum != "none":
     options = ({"ghost_gate": config.curriculum_ghost_gate,
                 "ghost_widening": config.curriculum_ghost_widening,
-                "widen_to": config.curriculum_widen_to or None}
+                "widen_to": (None if config.curriculum_widen_to == "none"
+                             else config.curriculum_widen_to)}
                if config.curriculum == "start_state" else {})
     curriculum = CURRICULA[config.curriculum](
         config.ranges, start=config.curriculum_start, step=config.curriculum_step,

@@ -69,6 +69,16 @@ with these changes, each measured in docs/learning.md (runs 2b-6b):
   Resumed from a 40 M checkpoint to 65.5 M it ended at 89.0 % (seed 0,
   runs 19d-20a) and 89.2 % (seed 2, run 20b) where the recipe's batch fell
   to 69.4 % and 76.8 % (runs 19b, 16c);
+- the starts widened on to the test ranges after the train ranges
+  (`--curriculum-widen-to test`): once the curriculum is at the train
+  ranges, ten more levels move every start range, the drone's x included,
+  to the test preset's, promoted by the same rule. Seed 0: 73.3 % success on
+  the test ranges (the thesis: 77.3 %) against 63.9 % without (run 21d
+  against 20c, the same steps to the train ranges at 13.5 M), 93.6 % with
+  0.3 % crashed on the train ranges against 95.0 % and 0.2 %; trained on
+  the test ranges from the start instead, the fast swings are not learned
+  (runs 19c, 21b: 60.2 % there). The periodic evaluation stays on the train
+  ranges;
 - 40.0 M env steps (`--total-frames 40009728`, 1221 iterations), not the
   thesis's 65.5 M: five runs went on from a 40 M checkpoint to 65.5 M and all
   five ended below their start (runs 16a, 16c, 17b, 17d, 19b; 18b's 83.7 %
@@ -106,7 +116,8 @@ the patience in 8a, the ghost target in 9c, the mirror in 12b-15a (the
 default since session 15), the held sync terms in 15b-17a (since session
 17), the faster-half judging in 18b-18c (since session 18), the 40 M
 budget after 19b (since session 19), the larger batch at the full ranges
-after 20c (since session 20); the first three are not ablated one by
+after 20c (since session 20), the widening to the test ranges after 21d
+(since session 21); the first three are not ablated one by
 one, and the last four were measured with the fast loop only.
 """
 
@@ -121,4 +132,4 @@ if __name__ == "__main__":
        observation_scales="fixed",
        clip_grad_separately=True, privileged_critic=True, normalize_value=True,
        actor_hidden=(128, 128), critic_hidden=(128, 128), mirror_symmetric=True,
-       full_ranges_batches=2, total_frames=40_009_728)
+       full_ranges_batches=2, curriculum_widen_to="test", total_frames=40_009_728)

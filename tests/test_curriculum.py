@@ -164,7 +164,7 @@ def test_widening_to_the_test_ranges_comes_after_the_full_train_ranges():
   with pytest.raises(ValueError, match="ranges='wide' is not a preset"):
     StartCurriculum(widen_to="wide")
   from agile_rl.objectives.config import PPOConfig
-  with pytest.raises(ValueError, match=r"curriculum_widen_to='wide'; allowed values: '' \(none\), 'train', 'test'"):
+  with pytest.raises(ValueError, match=r"curriculum_widen_to='wide'; allowed values: 'none', 'train', 'test'"):
     PPOConfig(curriculum="start_state", curriculum_widen_to="wide")
   with pytest.raises(ValueError, match="curriculum_widen_to='test' needs curriculum='start_state'"):
     PPOConfig(curriculum="gate_angle", curriculum_widen_to="test")

@@ -180,8 +180,8 @@ class PPOConfig:
   """"start_state" only: the gate does not collide at any level up to the
   full ranges; then it turns solid in a growing share of the simulations,
   curriculum_step more at each promotion."""
-  curriculum_widen_to: str = ""
-  """"start_state" only, beyond the thesis: "" (none) or a wider preset
+  curriculum_widen_to: str = "none"
+  """"start_state" only, beyond the thesis: "none" or a wider preset
   ("test"). After the full ranges of `ranges` (level 1), levels 1 to 2 move
   every start range, the drone's x included, from those to this preset's by
   curriculum_step at each promotion. The periodic evaluation stays on
@@ -271,11 +271,10 @@ class PPOConfig:
     if self.curriculum_ghost_gate and self.curriculum_ghost_widening:
       raise ValueError("curriculum_ghost_gate=True and curriculum_ghost_widening"
                        "=True exclude each other; allowed: one of them")
-    if self.curriculum_widen_to:
-      if self.curriculum_widen_to not in RANGES:
-        raise ValueError(f"curriculum_widen_to={self.curriculum_widen_to!r}; "
-                         f"allowed values: '' (none), "
-                         f"{', '.join(map(repr, RANGES))}")
+    if self.curriculum_widen_to not in ("none", *RANGES):
+      raise ValueError(f"curriculum_widen_to={self.curriculum_widen_to!r}; "
+                       f"allowed values: 'none', {', '.join(map(repr, RANGES))}")
+    if self.curriculum_widen_to != "none":
       if self.curriculum != "start_state":
         raise ValueError(f"curriculum_widen_to={self.curriculum_widen_to!r} "
                          f"needs curriculum='start_state' (got {self.curriculum!r})")
