@@ -35,9 +35,9 @@ from agile_rl.objectives.checkpoint import load_checkpoint, save_checkpoint
 from agile_rl.objectives.config import VALUES_BEFORE_OPTION, PPOConfig
 from agile_rl.objectives.curriculum import CURRICULA
 from agile_rl.objectives.kl import LastGaussian, gaussian_kl
-from agile_rl.objectives.values import write_state_values
 from agile_rl.objectives.networks import GaussianHead, make_actor_critic
 from agile_rl.objectives.policy import DeterministicPolicy
+from agile_rl.objectives.values import write_state_values
 from agile_rl.transforms.episode import CRASHED, NOT_PASSED, SUCCESS
 from agile_rl.transforms.rewards import GatePassage, TargetAfterPassage
 

@@ -642,8 +642,9 @@ def test_one_critic_pass_gives_the_advantages_of_torchrls_two():
     return torch.cat(halves, dim=-1)
   hovering = flights(load_policy(policy_file), 768, **controller_options(policy_file))
   crashing = flights(random_actor, 256)
-  rows = torch.cat([hovering[:, i * 64:(i + 1) * 64] for i in range(12)]
-                   + [crashing[:, i * 64:(i + 1) * 64] for i in range(4)], 0)
+  # rows of 64 steps from step 32 on: one of each straddles the join
+  rows = torch.cat([hovering[:, 32 + i * 64:32 + (i + 1) * 64] for i in range(11)]
+                   + [crashing[:, 32 + i * 64:32 + (i + 1) * 64] for i in range(3)], 0)
   assert rows["next", "truncated"].sum() >= 8  # step 700 of each hovering flight
   assert rows["next", "terminated"].sum() >= 4
   two_passes = GAE(gamma=0.99, lmbda=0.95, value_network=critic, average_gae=False)

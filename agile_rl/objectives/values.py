@@ -6,9 +6,10 @@ envs, time the last dimension) the next observation of step t is the
 observation of step t + 1, except where an episode ended (the next one is
 the end state, step t + 1 holds the new episode's start) and at the row's
 last step. `write_state_values` evaluates the critic on the observations
-once and on those next observations only: the same values (row by row the
-critic does not depend on the batch it is evaluated in), ~0.43x GAE's time
-on a 1024 x 64 batch of the [128, 128] mirrored critic (session 21).
+once and on those next observations only: the same values to float
+rounding (a row's value does not depend on the rows evaluated with it; equal
+bit for bit on the flights of tests/test_ppo.py), ~0.43x GAE's time on a
+1024 x 64 batch of the [128, 128] mirrored critic (session 21).
 """
 
 import torch
