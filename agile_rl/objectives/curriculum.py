@@ -234,9 +234,14 @@ class StartCurriculum(_SuccessCurriculum):
                      demote_at, patience, judge_from)
 
   @property
+  def _second_phase(self):
+    """How far levels 1 to 2 have come (ghost_widening, widen_to): 0 to 1."""
+    return min(1.0, max(0.0, round(self.level - 1.0, 9)))
+
+  @property
   def gate_solid_fraction(self):
     if self.ghost_widening:
-      return min(1.0, max(0.0, round(self.level - 1.0, 9)))
+      return self._second_phase
     return 0.0 if self.ghost_gate and self.level <= self.first_level else 1.0
 
   @property
@@ -255,9 +260,7 @@ class StartCurriculum(_SuccessCurriculum):
   def widening(self):
     """With widen_to: how far the ranges have moved from the preset's
     towards widen_to's, 0 up to level 1, 1 at level 2."""
-    if self.widen_to is None:
-      return 0.0
-    return min(1.0, max(0.0, round(self.level - 1.0, 9)))
+    return 0.0 if self.widen_to is None else self._second_phase
 
   @property
   def gate_angle_bound(self):

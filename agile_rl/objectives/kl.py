@@ -29,7 +29,8 @@ def gaussian_kl(loc_old, scale_old, loc_new, scale_new):
 
 
 class LastGaussian:
-  """The (loc, scale) a Gaussian head module last returned, detached.
+  """The (loc, scale) a Gaussian head module last returned, detached:
+  (..., 4) each, in the actor's pre-tanh action units, as `gaussian_kl` reads.
 
   A forward hook on the head: after the loss's forward pass it holds the
   current policy's Gaussian for exactly that minibatch, so the closed-form KL

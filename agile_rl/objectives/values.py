@@ -17,9 +17,9 @@ import torch
 
 @torch.no_grad()
 def write_state_values(critic, batch, value_key="state_value"):
-  """Writes `value_key` and ("next", `value_key`) of `critic` into `batch`
-  ([..., time] from a collector) for a `GAE(value_network=None)`; returns
-  `batch`."""
+  """Writes `value_key` and ("next", `value_key`) of `critic` (state values,
+  (..., time, 1), in the reward's units) into `batch` ([..., time] from a
+  collector) for a `GAE(value_network=None)`; returns `batch`."""
   values = critic(batch.select(*critic.in_keys))[value_key]
   next_values = torch.empty_like(values)
   next_values[..., :-1, :] = values[..., 1:, :]
