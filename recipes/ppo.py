@@ -29,6 +29,7 @@ from torchrl.record.loggers import CSVLogger, WandbLogger
 
 from agile_rl.envs import find_transforms, make_env
 from agile_rl.envs.factory import load_start_state_dicts, start_state_dicts
+from agile_rl.envs.initial_state import start_ranges
 from agile_rl.envs.termination import MAX_EPISODE_STEPS
 from agile_rl.evaluation import run_episodes, summarize
 from agile_rl.objectives.checkpoint import load_checkpoint, save_checkpoint
@@ -114,8 +115,16 @@ def train(config, resume=None, recipe="ppo"):
         settle=-(-MAX_EPISODE_STEPS // config.horizon), **options)
   passages = find_transforms(env, GatePassage)
   gated_targets = find_transforms(env, TargetAfterPassage)
+  def training_ranges(ranges):
+    # --close-start-share: more of the starts near the gate, where the
+    # passages miss most, once the swings are all there (run 22b)
+    if config.close_start_share and (curriculum is None or curriculum.progress >= 1.0):
+      return dataclasses.replace(start_ranges(ranges),
+                                 close_start_share=config.close_start_share,
+                                 close_start_depth=config.close_start_depth)
+    return ranges
   def apply_curriculum():
-    env.base_env.set_ranges(curriculum.ranges)
+    env.base_env.set_ranges(training_ranges(curriculum.ranges))
     env.base_env.set_gate_solid_fraction(curriculum.gate_solid_fraction)
     if config.curriculum_ghost_target:  # the target pulls through a ghost ring
       for target in gated_targets:
@@ -126,6 +135,8 @@ def train(config, resume=None, recipe="ppo"):
         passage.opening = first + curriculum.progress * (last - first)
   if curriculum is not None:
     apply_curriculum()
+  elif config.close_start_share:
+    env.base_env.set_ranges(training_ranges(config.ranges))
   actor, critic, observation_norm = make_actor_critic(
       config.actor_hidden, config.critic_hidden,
       distribution=config.distribution, initial_log_std=config.initial_log_std,
@@ -389,6 +400,8 @@ def train(config, resume=None, recipe="ppo"):
         values["train/curriculum_gate_solid_fraction"] = curriculum.gate_solid_fraction
         if passages:
           values["train/passage_opening"] = passages[0].opening
+      if config.close_start_share:  # what the env draws from, 0 until in use
+        values["train/close_start_share"] = env.base_env.task.ranges.close_start_share
       log(values, frames)
       progress.update(batch.numel())
       progress.set_postfix(steps_per_s=f"{values['train/env_steps_per_s']:,.0f}",

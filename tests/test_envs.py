@@ -1,5 +1,7 @@
 """TorchRL behaviour of the envs: specs, partial resets, seeding, start ranges, faults."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -116,6 +118,30 @@ def test_start_states_cover_the_preset_ranges(name):
   assert abs(angle.mean()) < 0.1
   # gate released from rest
   assert td["gate", "linear_velocity"].abs().max() == 0
+
+
+def test_close_start_share_draws_that_share_from_the_metre_nearest_the_gate():
+  # 30 % from the last metre of x in [-3, 1], the rest uniform over it: the
+  # last metre holds 0.3 + 0.7 / 4 = 47.5 % of the starts, each other metre 17.5 %
+  close = dataclasses.replace(RANGES["train"], close_start_share=0.3)
+  env = BatchedGateEnv(4000, seed=2, ranges=close, training=False,
+                       dtype=torch.float64)
+  x = env.reset()["drone", "position"].numpy()[:, 0] - DRONE_NOMINAL_POSITION[0]
+  assert x.min() >= -3.0 and x.max() <= 1.0
+  counts, _ = np.histogram(x, bins=4, range=(-3.0, 1.0))
+  assert counts / len(x) == pytest.approx([0.175, 0.175, 0.175, 0.475], abs=0.025)
+  env.close()
+  # a share of 0 is the preset: the same seed draws the same starts
+  starts = []
+  for ranges in ("train", dataclasses.replace(RANGES["train"], close_start_share=0.0)):
+    env = BatchedGateEnv(256, seed=2, ranges=ranges, training=False)
+    starts.append(env.reset()["drone", "position"])
+    env.close()
+  assert torch.equal(*starts)
+  with pytest.raises(ValueError, match=r"close_start_share=1.0; allowed values: \[0, 1\)"):
+    dataclasses.replace(RANGES["train"], close_start_share=1.0)
+  with pytest.raises(ValueError, match="close_start_depth=0.0; allowed values: > 0"):
+    dataclasses.replace(RANGES["train"], close_start_depth=0.0)
 
 
 def test_two_stage_scheme_keeps_gate_angles_in_training_only():

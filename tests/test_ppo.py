@@ -327,6 +327,24 @@ def test_widening_to_the_test_ranges_runs_beyond_the_full_train_ranges(tmp_path)
   assert [value for _, value in opening] == pytest.approx([0.1] * 4)  # last from level 1
 
 
+def test_close_starts_come_with_the_full_ranges(tmp_path):
+  """--close-start-share: the env draws its share of starts near the gate
+  from level 1 on, not before (what the env's ranges hold is logged)."""
+  result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "3072",
+                      "--curriculum-start", "0.9", "--curriculum-patience-frames", "600",
+                      "--curriculum-widen-to", "none", "--close-start-share", "0.5",
+                      "--logger", "csv")
+  assert result.returncode == 0, result.stderr[-3000:]
+  levels = logged_scalars(tmp_path, "ppo_sync_plus_s0", "curriculum_level")
+  shares = logged_scalars(tmp_path, "ppo_sync_plus_s0", "close_start_share")
+  assert [frames for frames, _ in shares] == [frames for frames, _ in levels]
+  assert [level for _, level in levels] == pytest.approx([0.9, 1.0, 1.0, 1.0])
+  assert [share for _, share in shares] == pytest.approx([0.0, 0.5, 0.5, 0.5])
+  result = run_recipe("ppo_sync_plus", tmp_path, "--close-start-share", "1")
+  assert result.returncode == 2
+  assert "close_start_share=1.0; allowed values: [0, 1)" in result.stderr
+
+
 def test_bad_options_are_refused_before_anything_runs(tmp_path):
   result = run_recipe("ppo_sync", tmp_path, "--reward", "dense")
   assert result.returncode == 2

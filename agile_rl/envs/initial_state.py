@@ -24,11 +24,27 @@ class StartRanges:
   gate_angle: initial hinge angle theta0 [rad] (nominal 0), the gate released
     from rest; drone_x, drone_y, drone_z: offsets of the drone's start position
     from DRONE_NOMINAL_POSITION [m].
+  close_start_share, close_start_depth: beyond the thesis, for training only:
+    a share in [0, 1) of the starts whose x is drawn from the close_start_depth
+    metres of drone_x nearest the gate (its upper end) instead of the whole
+    range; the rest are uniform over drone_x as before. 0 (the presets): x is
+    uniform. The draw stays one uniform number per start (mapped through the
+    mixture's inverse distribution), so a share of 0 draws what it always did.
   """
   gate_angle: tuple
   drone_x: tuple
   drone_y: tuple
   drone_z: tuple
+  close_start_share: float = 0.0
+  close_start_depth: float = 1.0
+
+  def __post_init__(self):
+    if not 0.0 <= self.close_start_share < 1.0:
+      raise ValueError(f"close_start_share={self.close_start_share!r}; "
+                       "allowed values: [0, 1)")
+    if not self.close_start_depth > 0.0:
+      raise ValueError(f"close_start_depth={self.close_start_depth!r}; "
+                       "allowed values: > 0 [m]")
 
   @property
   def drone_low(self):
@@ -90,4 +106,24 @@ def draw_start_states(random_states, ranges, kept_gate_angles=None):
   low, high = ranges.gate_angle
   angles = np.where(draw_angle, low + (high - low) * unit[:, 0], kept)
   offsets = ranges.drone_low + (ranges.drone_high - ranges.drone_low) * unit[:, 1:]
+  if ranges.close_start_share > 0:
+    offsets[:, 0] = _close_start_x(unit[:, 1], ranges)
   return DRONE_NOMINAL_POSITION + offsets, angles
+
+
+def _close_start_x(unit, ranges):
+  """x offsets [m] from uniform numbers through the inverse distribution of
+  the mixture: (1 - share) uniform over drone_x, share uniform over its last
+  close_start_depth metres (the whole range if it is shorter)."""
+  low, high = ranges.drone_x
+  length = high - low
+  depth = min(ranges.close_start_depth, length)
+  share = ranges.close_start_share
+  if length <= 0 or depth <= 0:
+    return np.full_like(unit, low)
+  # Below high - depth only the uniform part has mass; above it both.
+  knee = (1.0 - share) * (length - depth) / length
+  density_near = (1.0 - share) / length + share / depth
+  return np.where(unit <= knee,
+                  low + unit * length / (1.0 - share),
+                  high - depth + (unit - knee) / density_near)

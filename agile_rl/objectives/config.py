@@ -186,6 +186,17 @@ class PPOConfig:
   every start range, the drone's x included, from those to this preset's by
   curriculum_step at each promotion. The periodic evaluation stays on
   `ranges`; the larger batch and the last passage opening come at level 1."""
+  close_start_share: float = 0.0
+  """Beyond the thesis: once the curriculum is at its full ranges (without a
+  curriculum: throughout), this share of the training starts, in [0, 1),
+  draws the drone's x from the close_start_depth metres of the x range
+  nearest the gate instead of the whole range (`StartRanges.
+  close_start_share`): the starts that fail most (docs/learning.md, 22b).
+  The evaluation's starts stay uniform; the training success rate is that
+  of the mixture."""
+  close_start_depth: float = 1.0
+  """The x span [m] at the gate's end of the x range that close_start_share's
+  starts come from."""
   curriculum_ghost_target: bool = False
   """Reward "sync_through" with a ghost gate only: while the gate collides in
   no simulation, r_target is paid at every step, not only after the passage
@@ -282,6 +293,15 @@ class PPOConfig:
         raise ValueError("curriculum_widen_to and curriculum_ghost_widening=True "
                          "exclude each other (both use levels 1 to 2); "
                          "allowed: one of them")
+    if not 0 <= self.close_start_share < 1:
+      raise ValueError(f"close_start_share={self.close_start_share!r}; "
+                       "allowed values: [0, 1)")
+    if not self.close_start_depth > 0:
+      raise ValueError(f"close_start_depth={self.close_start_depth!r}; "
+                       "allowed values: > 0 [m]")
+    if self.close_start_share and self.num_workers != 1:
+      raise ValueError(f"close_start_share={self.close_start_share!r} needs "
+                       f"num_workers=1 (got {self.num_workers})")
     if self.curriculum_ghost_target:
       if not (self.curriculum_ghost_gate or self.curriculum_ghost_widening):
         raise ValueError("curriculum_ghost_target=True needs a ghost gate: "
