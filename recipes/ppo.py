@@ -156,10 +156,11 @@ def train(config, resume=None, recipe="ppo"):
       critic_coeff=config.critic_coeff, loss_critic_type="l2",
       normalize_advantage=config.normalize_advantage)
   # GAE bootstraps through truncations ("truncated": 700 steps) and not
-  # through crashes ("terminated"). It reads the values that
+  # through crashes ("terminated"). By default it reads the values that
   # write_state_values computes in one critic pass instead of two.
-  advantage = GAE(gamma=config.gamma, lmbda=config.lmbda, value_network=None,
-                  average_gae=False)
+  one_pass = config.gae_value_passes == 1
+  advantage = GAE(gamma=config.gamma, lmbda=config.lmbda,
+                  value_network=None if one_pass else critic, average_gae=False)
   optimizer = torch.optim.Adam(loss_module.parameters(), lr=config.lr)
   update_keys = {*loss_module.in_keys, *actor.in_keys, *critic.in_keys,
                  loss_module.tensor_keys.advantage, loss_module.tensor_keys.value_target,
@@ -279,7 +280,7 @@ def train(config, resume=None, recipe="ppo"):
 
       # --- GAE, then minibatch epochs --------------------------------------
       with torch.no_grad():
-        advantage(write_state_values(critic, batch))
+        advantage(write_state_values(critic, batch) if one_pass else batch)
       if value_norm is not None:
         # rl-games: the statistics take in this batch's targets before the
         # epochs; the value loss is then that of normalised values

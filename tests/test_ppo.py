@@ -359,6 +359,9 @@ def test_bad_options_are_refused_before_anything_runs(tmp_path):
   result = run_recipe("ppo_sync", tmp_path, "--full-ranges-batches", "0")
   assert result.returncode == 2
   assert "full_ranges_batches=0; allowed values: integers >= 1" in result.stderr
+  result = run_recipe("ppo_sync", tmp_path, "--gae-value-passes", "3")
+  assert result.returncode == 2
+  assert "gae_value_passes=3; allowed values: 1, 2" in result.stderr
 
 
 def test_help_lists_every_option_with_its_doc(capsys):

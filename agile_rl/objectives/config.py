@@ -7,7 +7,7 @@ import typing
 
 # What runs did before an option existed, where that is not the option's
 # default: a resumed checkpoint without the field ran with this.
-VALUES_BEFORE_OPTION = {"kl_estimate": "sampled"}
+VALUES_BEFORE_OPTION = {"kl_estimate": "sampled", "gae_value_passes": 2}
 
 
 @dataclasses.dataclass
@@ -134,6 +134,14 @@ class PPOConfig:
   actions, which actions saturated at the tanh's float32 limit inflate by up
   to ~150 nats each (run 17c: the rate fell to its floor of 1e-6 and stayed;
   runs before session 17 used it)."""
+  gae_value_passes: int = 1
+  """Critic passes for GAE's values: 1, the observations once and only those
+  next observations that are not the following step's
+  (`objectives/values.py`, session 21: 0.43x GAE's time), or 2, torchrl's
+  `GAE` on the observations and on all next ones, as every run before
+  session 22. The values agree to float rounding, which is enough for a run
+  to leave its former path within a few iterations (run 22a against 21a):
+  2 repeats an earlier run step for step."""
   kl_decay_start: float = 0.5
   """Fraction of total_frames at which kl_target starts falling to
   kl_target_final."""
@@ -257,7 +265,8 @@ class PPOConfig:
                "curriculum": ("none", "gate_angle", "start_state"),
                "rate_loop": ("control", "physics"),
                "observation_scales": ("running", "fixed"),
-               "hidden_dtype": HIDDEN_DTYPES, "kl_estimate": ("analytic", "sampled")}
+               "hidden_dtype": HIDDEN_DTYPES, "kl_estimate": ("analytic", "sampled"),
+               "gae_value_passes": (1, 2)}
     for name, allowed in choices.items():
       if getattr(self, name) not in allowed:
         raise ValueError(f"{name}={getattr(self, name)!r}; allowed values: "

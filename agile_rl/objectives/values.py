@@ -7,9 +7,12 @@ observation of step t + 1, except where an episode ended (the next one is
 the end state, step t + 1 holds the new episode's start) and at the row's
 last step. `write_state_values` evaluates the critic on the observations
 once and on those next observations only: the same values to float
-rounding (a row's value does not depend on the rows evaluated with it; equal
-bit for bit on the flights of tests/test_ppo.py), ~0.43x GAE's time on a
-1024 x 64 batch of the [128, 128] mirrored critic (session 21).
+rounding (the matrix products of other batch shapes round differently),
+~0.43x GAE's time on a 1024 x 64 batch of the [128, 128] mirrored critic
+(session 21). The rounding is enough for a training run to leave the path
+that two passes take within a few iterations (run 22a against 21a), so
+`PPOConfig.gae_value_passes=2` keeps torchrl's two passes to repeat a run
+from before session 22 step for step.
 """
 
 import torch
