@@ -257,9 +257,11 @@ def train(config, resume=None, recipe="ppo"):
   checkpoint_path = os.path.join(run_dir, "checkpoint.pt")
   def batches_per_update():
     # --full-ranges-batches: more samples per update once the curriculum has
-    # widened to the full ranges, where the aim must hold (runs 19d-20b)
-    at_full_ranges = curriculum is None or curriculum.progress >= 1.0
-    return config.full_ranges_batches if at_full_ranges else 1
+    # widened to the full ranges, where the aim must hold (runs 19d-20b), or
+    # from --full-ranges-batches-from on
+    joined = (curriculum is None
+              or curriculum.progress >= config.full_ranges_batches_from - 1e-9)
+    return config.full_ranges_batches if joined else 1
   def passed_multiple(n, joined):  # of n collected batches, in this update
     return iteration // n > (iteration - joined) // n
   pending = []  # collected batches not yet trained on

@@ -311,6 +311,20 @@ def test_full_ranges_batches_join_once_the_curriculum_is_full(tmp_path):
   assert [frames for frames, _ in evaluations] == [1024, 2048, 3072, 4096]
 
 
+def test_full_ranges_batches_from_joins_them_at_an_earlier_level(tmp_path):
+  """--full-ranges-batches-from 0.5: from level 0.9 of a curriculum that
+  starts at 0.8 (halfway to the full ranges) the updates train on two
+  batches, 1024 steps a log row; at level 0.8 on one."""
+  result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "3072",
+                      "--curriculum-start", "0.8", "--curriculum-patience-frames", "600",
+                      "--full-ranges-batches", "2", "--full-ranges-batches-from", "0.5",
+                      "--curriculum-widen-to", "none", "--logger", "csv")
+  assert result.returncode == 0, result.stderr[-3000:]
+  levels = logged_scalars(tmp_path, "ppo_sync_plus_s0", "curriculum_level")
+  assert [frames for frames, _ in levels] == [512, 1024, 2048, 3072]
+  assert [level for _, level in levels] == pytest.approx([0.8, 0.9, 0.9, 1.0])
+
+
 def test_widening_to_the_test_ranges_runs_beyond_the_full_train_ranges(tmp_path):
   """--curriculum-widen-to test: past level 1 (the train ranges, where the
   batches are joined) the levels go on to 2, the test ranges, promoted here

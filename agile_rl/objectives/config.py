@@ -64,6 +64,11 @@ class PPOConfig:
   update, the thesis's 4096 x 16; from a 40 M checkpoint it rose to 89-91 %
   where 32768 fell (docs/learning.md, runs 19d-20b). eval_every and
   checkpoint_every still count collected batches."""
+  full_ranges_batches_from: float = 1.0
+  """The curriculum's progress, in [0, 1], from which full_ranges_batches
+  applies: 1, once at the full ranges (the default); lower joins the
+  batches from an earlier level on (docs/learning.md, 22c). Without a
+  curriculum the batches are joined throughout either way."""
   total_frames: int = 65_536_000
   """Env steps of the run; the default is the thesis's budget, 1000 iterations x
   4096 envs x 16 steps (ppo_sync_plus: 40,009,728, docs/learning.md run 19b)."""
@@ -302,6 +307,9 @@ class PPOConfig:
         raise ValueError("curriculum_widen_to and curriculum_ghost_widening=True "
                          "exclude each other (both use levels 1 to 2); "
                          "allowed: one of them")
+    if not 0 <= self.full_ranges_batches_from <= 1:
+      raise ValueError(f"full_ranges_batches_from={self.full_ranges_batches_from!r}; "
+                       "allowed values: [0, 1]")
     if not 0 <= self.close_start_share < 1:
       raise ValueError(f"close_start_share={self.close_start_share!r}; "
                        "allowed values: [0, 1)")
