@@ -119,7 +119,7 @@ def _close_start_x(unit, ranges):
   length = high - low
   depth = min(ranges.close_start_depth, length)
   share = ranges.close_start_share
-  if length <= 0 or depth <= 0:
+  if length <= 0:  # a fixed x
     return np.full_like(unit, low)
   # Below high - depth only the uniform part has mass; above it both.
   knee = (1.0 - share) * (length - depth) / length

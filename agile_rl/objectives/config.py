@@ -310,12 +310,9 @@ class PPOConfig:
     if not 0 <= self.full_ranges_batches_from <= 1:
       raise ValueError(f"full_ranges_batches_from={self.full_ranges_batches_from!r}; "
                        "allowed values: [0, 1]")
-    if not 0 <= self.close_start_share < 1:
-      raise ValueError(f"close_start_share={self.close_start_share!r}; "
-                       "allowed values: [0, 1)")
-    if not self.close_start_depth > 0:
-      raise ValueError(f"close_start_depth={self.close_start_depth!r}; "
-                       "allowed values: > 0 [m]")
+    # StartRanges checks the share and the depth, before anything runs
+    dataclasses.replace(RANGES[self.ranges], close_start_share=self.close_start_share,
+                        close_start_depth=self.close_start_depth)
     if self.close_start_share and self.num_workers != 1:
       raise ValueError(f"close_start_share={self.close_start_share!r} needs "
                        f"num_workers=1 (got {self.num_workers})")
