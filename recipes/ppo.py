@@ -395,7 +395,7 @@ def train(config, resume=None, recipe="ppo"):
         values["train/episodes_judged"] = int(judged.sum())
         if partly_solid and judged.any():
           values["train/success_rate_solid_gate"] = judged_success.float().mean().item()
-        if curriculum.update(judged_success.sum(), judged.sum()):
+        if curriculum.update(judged_success.sum(), judged.sum(), batches=joined):
           apply_curriculum()
         values["train/curriculum_level"] = curriculum.level
         values["train/curriculum_gate_angle"] = curriculum.gate_angle_bound

@@ -111,6 +111,26 @@ def test_promotion_waits_for_the_new_levels_episodes():
   assert curriculum.update(1, 1) and curriculum.level == pytest.approx(0.3)
 
 
+def test_joined_batches_count_one_by_one_for_the_patience_and_the_settling():
+  """An update of two joined batches (--full-ranges-batches 2) keeps a level
+  and skips its first episodes for as many env steps as two updates of one."""
+  one, joined = (StartCurriculum("train", step=0.1, promote_at=0.5, window=1,
+                                 min_episodes=1, settle=4, patience=8)
+                 for _ in range(2))
+  below = [one.update(1, 10) for _ in range(8)]  # 10 %: only the patience promotes
+  assert below == [False] * 7 + [True]
+  assert [joined.update(1, 10, batches=2) for _ in range(4)] == [False] * 3 + [True]
+  assert joined.level == one.level == pytest.approx(0.1)
+  # settling: 4 batches, two joined updates, then the new level's episodes judge
+  assert [joined.update(10, 10, batches=2) for _ in range(3)] == [False, False, True]
+  state = joined.state_dict()
+  assert state["batches_at_level"] == 0
+  # a checkpoint from before session 23 named the count after iterations
+  old = {k: v for k, v in state.items() if k != "batches_at_level"}
+  joined.load_state_dict(dict(old, iterations_at_level=7))
+  assert joined.update(0, 10) and joined.level == pytest.approx(0.3)  # 8th batch
+
+
 def test_ghost_gate_needs_the_start_curriculum():
   from agile_rl.objectives.config import PPOConfig
   with pytest.raises(ValueError, match="curriculum_ghost_gate=True needs curriculum='start_state'"):

@@ -314,7 +314,9 @@ def test_full_ranges_batches_join_once_the_curriculum_is_full(tmp_path):
 def test_full_ranges_batches_from_joins_them_at_an_earlier_level(tmp_path):
   """--full-ranges-batches-from 0.5: from level 0.9 of a curriculum that
   starts at 0.8 (halfway to the full ranges) the updates train on two
-  batches, 1024 steps a log row; at level 0.8 on one."""
+  batches, 1024 steps a log row; at level 0.8 on one. The patience (600
+  steps: two batches) counts joined batches one by one: level 0.9 promotes
+  at its first update."""
   result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "3072",
                       "--curriculum-start", "0.8", "--curriculum-patience-frames", "600",
                       "--full-ranges-batches", "2", "--full-ranges-batches-from", "0.5",
@@ -322,13 +324,13 @@ def test_full_ranges_batches_from_joins_them_at_an_earlier_level(tmp_path):
   assert result.returncode == 0, result.stderr[-3000:]
   levels = logged_scalars(tmp_path, "ppo_sync_plus_s0", "curriculum_level")
   assert [frames for frames, _ in levels] == [512, 1024, 2048, 3072]
-  assert [level for _, level in levels] == pytest.approx([0.8, 0.9, 0.9, 1.0])
+  assert [level for _, level in levels] == pytest.approx([0.8, 0.9, 1.0, 1.0])
 
 
 def test_widening_to_the_test_ranges_runs_beyond_the_full_train_ranges(tmp_path):
   """--curriculum-widen-to test: past level 1 (the train ranges, where the
   batches are joined) the levels go on to 2, the test ranges, promoted here
-  by the patience (600 steps: two updates)."""
+  by the patience (600 steps: two batches, one joined update)."""
   result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "4096",
                       "--curriculum-start", "1.0", "--curriculum-step", "0.5",
                       "--curriculum-patience-frames", "600",
@@ -336,7 +338,7 @@ def test_widening_to_the_test_ranges_runs_beyond_the_full_train_ranges(tmp_path)
   assert result.returncode == 0, result.stderr[-3000:]
   levels = logged_scalars(tmp_path, "ppo_sync_plus_s0", "curriculum_level")
   assert [frames for frames, _ in levels] == [1024, 2048, 3072, 4096]  # joined
-  assert [level for _, level in levels] == pytest.approx([1.0, 1.5, 1.5, 2.0])
+  assert [level for _, level in levels] == pytest.approx([1.5, 2.0, 2.0, 2.0])
   opening = logged_scalars(tmp_path, "ppo_sync_plus_s0", "passage_opening")
   assert [value for _, value in opening] == pytest.approx([0.1] * 4)  # last from level 1
 

@@ -63,7 +63,8 @@ class PPOConfig:
   times (as many an epoch). 2 with the default 1024 x 32: 65536 samples an
   update, the thesis's 4096 x 16; from a 40 M checkpoint it rose to 89-91 %
   where 32768 fell (docs/learning.md, runs 19d-20b). eval_every and
-  checkpoint_every still count collected batches."""
+  checkpoint_every still count collected batches, and so (since session 23)
+  do the curriculum's patience and settling; its window counts updates."""
   full_ranges_batches_from: float = 1.0
   """The curriculum's progress, in [0, 1], from which full_ranges_batches
   applies: 1, once at the full ranges (the default); lower joins the
@@ -235,8 +236,9 @@ class PPOConfig:
   (0: never)."""
   curriculum_patience_frames: int = 0
   """Env steps after which a level promotes even below curriculum_promote_at
-  (rounded up to whole iterations; 0: never), so that a plateau below the
-  promotion rate does not hold a run at one level to the end of its budget."""
+  (rounded up to whole collected batches, joined ones counted one by one
+  since session 23; 0: never), so that a plateau below the promotion rate
+  does not hold a run at one level to the end of its budget."""
   eval_every: int = 50
   """Iterations between deterministic evaluations (0: never)."""
   eval_episodes: int = 256

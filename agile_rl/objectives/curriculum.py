@@ -2,10 +2,10 @@
 
 Beyond the thesis (it trains on the full ranges from the start). Both
 curricula share one promotion rule (`_SuccessCurriculum`): a level is kept
-until the training episodes that ended over the last `window` iterations (at
+until the training episodes that ended over the last `window` updates (at
 least `min_episodes` of them; with `judge_from`, only those that started on
 the level's faster swings) succeed at the rate `promote_at`, or, with a
-`patience`, for at most that many iterations.
+`patience`, for at most that many collected batches.
 
 - `GateAngleCurriculum`: only the gate's start angle widens; a gate released
   near the bottom barely swings.
@@ -44,7 +44,7 @@ class _SuccessCurriculum:
                        f"[0, curriculum_promote_at={promote_at!r})")
     if not (isinstance(patience, int) and patience >= 0):
       raise ValueError(f"patience={patience!r}; allowed values: integers "
-                       ">= 0 (iterations; 0: never)")
+                       ">= 0 (collected batches; 0: never)")
     if not 0 <= judge_from < 1:
       raise ValueError(f"curriculum_judge_from={judge_from!r}; allowed values: [0, 1)")
     self.level = self.first_level = float(start)
@@ -56,7 +56,7 @@ class _SuccessCurriculum:
     self.settle = int(settle)
     self._successes, self._episodes = [], []
     self._settling = 0
-    self._iterations_at_level = 0
+    self._batches_at_level = 0
 
   @property
   def done(self):
@@ -81,20 +81,25 @@ class _SuccessCurriculum:
     promotion that its new, faster swings would not earn."""
     return abs(start_gate_angle) >= self.judge_from * self.gate_angle_bound
 
-  def update(self, successes, episodes):
-    """Counts one iteration's ended episodes; True when the level changed:
+  def update(self, successes, episodes, batches=1):
+    """Counts one update's ended episodes; True when the level changed:
     up when the window's success rate reaches `promote_at` or the level has
-    been kept for `patience` iterations (a plateau below `promote_at` would
-    otherwise hold the run there to the end of its budget: run 7b), down (not
-    below the first level) when it falls under `demote_at`, so a level that
-    the policy has forgotten is practised again."""
+    been kept for `patience` collected batches (a plateau below `promote_at`
+    would otherwise hold the run there to the end of its budget: run 7b),
+    down (not below the first level) when it falls under `demote_at`, so a
+    level that the policy has forgotten is practised again. `batches`: the
+    collected batches the update trained on (`--full-ranges-batches` joins
+    several); the patience and the settling count batches, so that a level
+    is kept, and its first episodes skipped, for the same env steps whether
+    or not they are joined (before session 23 they counted updates: twice
+    the steps with two batches joined)."""
     if self.done:
       return False
-    self._iterations_at_level += 1
-    if self.patience and self._iterations_at_level >= self.patience:
+    self._batches_at_level += batches
+    if self.patience and self._batches_at_level >= self.patience:
       return self._change_level(self.level + self.step)
     if self._settling > 0:  # episodes begun at the last level still end
-      self._settling -= 1
+      self._settling -= batches
       return False
     self._successes = (self._successes + [int(successes)])[-self.window:]
     self._episodes = (self._episodes + [int(episodes)])[-self.window:]
@@ -109,7 +114,7 @@ class _SuccessCurriculum:
     return False
 
   def restart_window(self):
-    """Forgets the window's episodes and skips the next `settle` iterations:
+    """Forgets the window's episodes and skips the next `settle` batches:
     a resumed run's first episodes are cut short by the interrupted run's
     clocks (`BatchedGateEnv.load_start_state_dict`) and do not judge."""
     self._successes, self._episodes = [], []
@@ -120,13 +125,13 @@ class _SuccessCurriculum:
     self.level = round(level, 9)  # ten steps of 0.1 make 1.0, not 0.9999...
     self._successes, self._episodes = [], []  # measure the new level afresh
     self._settling = self.settle
-    self._iterations_at_level = 0
+    self._batches_at_level = 0
     return True
 
   def state_dict(self):
     return {"level": self.level, "successes": list(self._successes),
             "episodes": list(self._episodes), "settling": self._settling,
-            "iterations_at_level": self._iterations_at_level}
+            "batches_at_level": self._batches_at_level}
 
   def load_state_dict(self, state):
     # "bound": checkpoints written before the level was named so
@@ -134,7 +139,9 @@ class _SuccessCurriculum:
     self._successes = list(state["successes"])
     self._episodes = list(state["episodes"])
     self._settling = int(state.get("settling", 0))
-    self._iterations_at_level = int(state.get("iterations_at_level", 0))
+    # "iterations_at_level": checkpoints before session 23 counted updates
+    self._batches_at_level = int(state.get("batches_at_level",
+                                           state.get("iterations_at_level", 0)))
 
 
 class GateAngleCurriculum(_SuccessCurriculum):
@@ -147,14 +154,14 @@ class GateAngleCurriculum(_SuccessCurriculum):
       ranges are kept and whose gate range is the last level.
     start, step: first bound and its increment [rad].
     promote_at: success rate in (0, 1] that promotes.
-    window, min_episodes: iterations and episodes the rate is measured over.
-    settle: iterations after a promotion that are not counted: the episodes
-      that end then began at the previous level (one episode's length in
-      iterations, 700 / horizon, counts only the new level's).
+    window, min_episodes: updates and episodes the rate is measured over.
+    settle: collected batches after a promotion that are not counted: the
+      episodes that end then began at the previous level (one episode's
+      length in batches, 700 / horizon, counts only the new level's).
     demote_at: success rate below which a whole window demotes by `step`
       (not below `start`); 0: never.
-    patience: iterations after which a level promotes whatever its success
-      rate (counted from the promotion, settling included); 0: never.
+    patience: collected batches after which a level promotes whatever its
+      success rate (counted from the promotion, settling included); 0: never.
     judge_from: the episodes that judge the level (`judges`): those whose
       |theta0| is at least this fraction of the level's bound; 0: all.
   """
