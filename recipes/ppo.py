@@ -331,7 +331,7 @@ def train(config, resume=None, recipe="ppo"):
       kl_target = config.kl_target_at(frames)
       if kl_target > 0:
         if kl > 2 * kl_target:
-          lr = max(lr / 1.5, 1e-6)
+          lr = max(lr / 1.5, config.lr_min)
         elif kl < kl_target / 2:
           lr = min(lr * 1.5, 1e-2)
         for group in optimizer.param_groups:

@@ -693,6 +693,19 @@ def test_one_critic_pass_gives_the_advantages_of_torchrls_two():
     torch.testing.assert_close(got[key], expected[key], rtol=1e-6, atol=1e-5)
 
 
+def test_lr_min_floors_the_adaptive_learning_rate(tmp_path):
+  """A KL target no iteration meets divides the rate by 1.5 every update:
+  1e-3, then 6.7e-4, then the floor --lr-min 5e-4 and no lower."""
+  result = run_recipe("ppo_sync", tmp_path, "--total-frames", "2048",
+                      "--kl-target", "1e-9", "--lr-min", "5e-4", "--logger", "csv")
+  assert result.returncode == 0, result.stderr[-3000:]
+  lrs = [lr for _, lr in logged_scalars(tmp_path, "ppo_sync_s0", "lr")]
+  assert lrs == pytest.approx([1e-3 / 1.5, 5e-4, 5e-4, 5e-4])
+  result = run_recipe("ppo_sync", tmp_path, "--lr-min", "0.002")
+  assert result.returncode == 2
+  assert "lr_min=0.002; allowed values: (0, min(lr=0.001, 1e-2)]" in result.stderr
+
+
 def test_recipe_adapts_the_learning_rate_to_the_scheduled_kl_target(tmp_path):
   result = run_recipe("ppo_sync", tmp_path, "--total-frames", "2048",
                       "--kl-target-final", "0.001", "--kl-decay-start", "0",

@@ -126,6 +126,12 @@ class PPOConfig:
   kl_target: float = 0.008
   """rl-games' adaptive schedule: the rate divides by 1.5 when an iteration's
   KL exceeds twice this and multiplies by 1.5 below half of it; 0 keeps it fixed."""
+  lr_min: float = 1e-6
+  """Floor of the adaptive schedule (rl-games': 1e-6; the ceiling is 1e-2).
+  Beyond the thesis: the curriculum's stalled levels came with rates of
+  2e-4 to 1.5e-3, its promoted ones with 1e-3 to 7.6e-3 (docs/learning.md,
+  session 23); a higher floor keeps the steps of a stalled level from
+  shrinking. Unmeasured in a full run."""
   kl_target_final: float = 0.0
   """Beyond the thesis: the KL target [nats] at the end of the budget; from
   kl_decay_start on it falls geometrically from kl_target to this, so that the
@@ -382,6 +388,9 @@ class PPOConfig:
     for name in ("lr", "gamma", "lmbda", "clip_epsilon"):
       if not 0 < getattr(self, name) <= 1:
         raise ValueError(f"{name}={getattr(self, name)!r}; allowed values: (0, 1]")
+    if not 0 < self.lr_min <= min(self.lr, 1e-2):
+      raise ValueError(f"lr_min={self.lr_min!r}; allowed values: "
+                       f"(0, min(lr={self.lr!r}, 1e-2)]")
 
   @property
   def frames_per_batch(self):
