@@ -331,9 +331,10 @@ def train(config, resume=None, recipe="ppo"):
       kl_target = config.kl_target_at(frames)
       if kl_target > 0:
         if kl > 2 * kl_target:
-          lr = max(lr / 1.5, config.lr_min)
+          lr = lr / 1.5
         elif kl < kl_target / 2:
           lr = min(lr * 1.5, 1e-2)
+        lr = max(lr, config.lr_min)  # also a floor raised on --resume
         for group in optimizer.param_groups:
           group["lr"] = lr
       # Observation statistics change the policy, so they move after the
