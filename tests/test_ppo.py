@@ -109,7 +109,7 @@ def test_sync_plus_recipe_runs_its_curriculum(tmp_path):
   assert state["config"]["curriculum_patience_frames"] == 8_000_000
   assert state["config"]["curriculum_judge_from"] == 0.5
   assert state["config"]["curriculum_ghost_target"]
-  assert state["curriculum"]["iterations_at_level"] == 2
+  assert state["curriculum"]["batches_at_level"] == 2
   scalars = os.path.join(tmp_path, "ppo_sync_plus_s0", "scalars", "train")
   with open(os.path.join(scalars, "curriculum_gate_collides.csv")) as file:
     assert [line.split(",")[1].strip() for line in file] == ["0.0", "0.0"]
