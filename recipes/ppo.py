@@ -33,7 +33,7 @@ from agile_rl.envs.initial_state import start_ranges
 from agile_rl.envs.termination import MAX_EPISODE_STEPS
 from agile_rl.evaluation import run_episodes, summarize
 from agile_rl.objectives.checkpoint import load_checkpoint, save_checkpoint
-from agile_rl.objectives.config import VALUES_BEFORE_OPTION, PPOConfig
+from agile_rl.objectives.config import LR_MAX, VALUES_BEFORE_OPTION, PPOConfig
 from agile_rl.objectives.curriculum import CURRICULA
 from agile_rl.objectives.kl import LastGaussian, gaussian_kl
 from agile_rl.objectives.networks import GaussianHead, make_actor_critic
@@ -333,7 +333,7 @@ def train(config, resume=None, recipe="ppo"):
         if kl > 2 * kl_target:
           lr = lr / 1.5
         elif kl < kl_target / 2:
-          lr = min(lr * 1.5, 1e-2)
+          lr = min(lr * 1.5, LR_MAX)
         lr = max(lr, config.lr_min)  # also a floor raised on --resume
         for group in optimizer.param_groups:
           group["lr"] = lr

@@ -703,7 +703,7 @@ def test_lr_min_floors_the_adaptive_learning_rate(tmp_path):
   assert lrs == pytest.approx([1e-3 / 1.5, 5e-4, 5e-4, 5e-4])
   result = run_recipe("ppo_sync", tmp_path, "--lr-min", "0.002")
   assert result.returncode == 2
-  assert "lr_min=0.002; allowed values: (0, min(lr=0.001, 1e-2)]" in result.stderr
+  assert "lr_min=0.002; allowed values: (0, min(lr=0.001, 0.01)]" in result.stderr
 
 
 def test_recipe_adapts_the_learning_rate_to_the_scheduled_kl_target(tmp_path):

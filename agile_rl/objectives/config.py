@@ -8,6 +8,8 @@ import typing
 # What runs did before an option existed, where that is not the option's
 # default: a resumed checkpoint without the field ran with this.
 VALUES_BEFORE_OPTION = {"kl_estimate": "sampled", "gae_value_passes": 2}
+LR_MAX = 1e-2
+"""Ceiling of the adaptive learning-rate schedule (rl-games')."""
 
 
 @dataclasses.dataclass
@@ -127,7 +129,7 @@ class PPOConfig:
   """rl-games' adaptive schedule: the rate divides by 1.5 when an iteration's
   KL exceeds twice this and multiplies by 1.5 below half of it; 0 keeps it fixed."""
   lr_min: float = 1e-6
-  """Floor of the adaptive schedule (rl-games': 1e-6; the ceiling is 1e-2).
+  """Floor of the adaptive schedule (rl-games': 1e-6; the ceiling is LR_MAX).
   Beyond the thesis: the curriculum's stalled levels came with rates of
   2e-4 to 1.5e-3, its promoted ones with 1e-3 to 7.6e-3 (docs/learning.md,
   session 23); a higher floor keeps the steps of a stalled level from
@@ -388,9 +390,9 @@ class PPOConfig:
     for name in ("lr", "gamma", "lmbda", "clip_epsilon"):
       if not 0 < getattr(self, name) <= 1:
         raise ValueError(f"{name}={getattr(self, name)!r}; allowed values: (0, 1]")
-    if not 0 < self.lr_min <= min(self.lr, 1e-2):
+    if not 0 < self.lr_min <= min(self.lr, LR_MAX):
       raise ValueError(f"lr_min={self.lr_min!r}; allowed values: "
-                       f"(0, min(lr={self.lr!r}, 1e-2)]")
+                       f"(0, min(lr={self.lr!r}, {LR_MAX:g})]")
 
   @property
   def frames_per_batch(self):
