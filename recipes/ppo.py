@@ -257,10 +257,14 @@ def train(config, resume=None, recipe="ppo"):
   checkpoint_path = os.path.join(run_dir, "checkpoint.pt")
   def batches_per_update():
     # --full-ranges-batches: more samples per update once the curriculum has
-    # widened to the full ranges, where the aim must hold (runs 19d-20b), or
-    # from --full-ranges-batches-from on
+    # widened to the full ranges, where the aim must hold (runs 19d-20b),
+    # from --full-ranges-batches-from on, or at a level held for
+    # --full-ranges-batches-after-frames (a stall)
+    stall = config.full_ranges_batches_after_frames
     joined = (curriculum is None
-              or curriculum.progress >= config.full_ranges_batches_from - 1e-9)
+              or curriculum.progress >= config.full_ranges_batches_from - 1e-9
+              or (stall > 0 and curriculum.batches_at_level
+                  * config.frames_per_batch >= stall))
     return config.full_ranges_batches if joined else 1
   def passed_multiple(n, joined):  # of n collected batches, in this update
     return iteration // n > (iteration - joined) // n
@@ -367,6 +371,7 @@ def train(config, resume=None, recipe="ppo"):
           "train/value_target_std": batch["value_target"].std().item(),
           "train/reward": batch["next", "reward"].mean().item(),
           "train/episodes_ended": int(ended.sum()),
+          "train/batches_joined": joined,  # collected batches in this update
           "train/wall_time_s": wall_time,
       }
       for name in batch["next", "reward_terms"].keys():

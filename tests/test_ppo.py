@@ -327,6 +327,26 @@ def test_full_ranges_batches_from_joins_them_at_an_earlier_level(tmp_path):
   assert [level for _, level in levels] == pytest.approx([0.8, 0.9, 1.0, 1.0])
 
 
+def test_full_ranges_batches_after_frames_join_them_at_a_stalled_level(tmp_path):
+  """--full-ranges-batches-after-frames 1000: a level held for two 512-step
+  batches trains on two at a time until it changes (here by the patience,
+  2000 steps: four batches); the next level starts again with one."""
+  result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "4096",
+                      "--curriculum-start", "0.5", "--curriculum-step", "0.1",
+                      "--curriculum-patience-frames", "2000",
+                      "--full-ranges-batches", "2",
+                      "--full-ranges-batches-after-frames", "1000",
+                      "--curriculum-widen-to", "none", "--logger", "csv")
+  assert result.returncode == 0, result.stderr[-3000:]
+  joined = logged_scalars(tmp_path, "ppo_sync_plus_s0", "batches_joined")
+  assert [frames for frames, _ in joined] == [512, 1024, 2048, 2560, 3072, 4096]
+  assert [batches for _, batches in joined] == [1, 1, 2, 1, 1, 2]
+  levels = logged_scalars(tmp_path, "ppo_sync_plus_s0", "curriculum_level")
+  assert [level for _, level in levels] == pytest.approx([0.5, 0.5, 0.6, 0.6, 0.6, 0.7])
+  result = run_recipe("ppo_sync_plus", tmp_path, "--full-ranges-batches-after-frames", "-1")
+  assert result.returncode == 2 and "full_ranges_batches_after_frames" in result.stderr
+
+
 def test_widening_to_the_test_ranges_runs_beyond_the_full_train_ranges(tmp_path):
   """--curriculum-widen-to test: past level 1 (the train ranges, where the
   batches are joined) the levels go on to 2, the test ranges, promoted here

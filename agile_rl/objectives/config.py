@@ -72,6 +72,14 @@ class PPOConfig:
   applies: 1, once at the full ranges (the default); lower joins the
   batches from an earlier level on (docs/learning.md, 22c). Without a
   curriculum the batches are joined throughout either way."""
+  full_ranges_batches_after_frames: int = 0
+  """Beyond the thesis: env steps at one curriculum level (from its
+  promotion) after which the updates join full_ranges_batches collected
+  batches at that level too, until it changes; 0: never. For a level that
+  stalls with the learning rate already at lr_min (run 24c: seed 1 held
+  level 0.4 for the whole patience): the larger batch, which held the aim
+  at the full ranges (runs 19d-20b), only where a level does not promote
+  by itself, so the levels that do keep the cheaper updates."""
   total_frames: int = 65_536_000
   """Env steps of the run; the default is the thesis's budget, 1000 iterations x
   4096 envs x 16 steps (ppo_sync_plus: 40,009,728, docs/learning.md run 19b)."""
@@ -318,6 +326,14 @@ class PPOConfig:
         raise ValueError("curriculum_widen_to and curriculum_ghost_widening=True "
                          "exclude each other (both use levels 1 to 2); "
                          "allowed: one of them")
+    if self.full_ranges_batches_after_frames < 0:
+      raise ValueError(f"full_ranges_batches_after_frames="
+                       f"{self.full_ranges_batches_after_frames!r}; allowed "
+                       "values: integers >= 0 (env steps; 0: never)")
+    if self.full_ranges_batches_after_frames and self.curriculum == "none":
+      raise ValueError(f"full_ranges_batches_after_frames="
+                       f"{self.full_ranges_batches_after_frames!r} needs a "
+                       "curriculum; allowed: 0 with curriculum='none'")
     if not 0 <= self.full_ranges_batches_from <= 1:
       raise ValueError(f"full_ranges_batches_from={self.full_ranges_batches_from!r}; "
                        "allowed values: [0, 1]")

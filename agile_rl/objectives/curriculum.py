@@ -69,6 +69,12 @@ class _SuccessCurriculum:
     return 1.0 if span <= 0 else (self.level - self.first_level) / span
 
   @property
+  def batches_at_level(self):
+    """Collected batches since the level was last changed (joined ones
+    counted one by one)."""
+    return self._batches_at_level
+
+  @property
   def gate_collides(self):
     """Whether the drone collides with the gate in every simulation."""
     return self.gate_solid_fraction == 1.0
