@@ -79,7 +79,9 @@ class PPOConfig:
   stalls with the learning rate already at lr_min (run 24c: seed 1 held
   level 0.4 for the whole patience): the larger batch, which held the aim
   at the full ranges (runs 19d-20b), only where a level does not promote
-  by itself, so the levels that do keep the cheaper updates."""
+  by itself, so the levels that do keep the cheaper updates. Measured once,
+  3 M on seed 1's stalled path (25b against 25a, docs/learning.md): every
+  level still held the patience, 28.3 % against 22.4 % at 40 M."""
   total_frames: int = 65_536_000
   """Env steps of the run; the default is the thesis's budget, 1000 iterations x
   4096 envs x 16 steps (ppo_sync_plus: 40,009,728, docs/learning.md run 19b)."""
