@@ -227,6 +227,21 @@ def test_crossings_recipe_prints_its_table():
   assert bad.returncode != 0 and "--gate-angle=120.0; allowed values: 0 to 90" in bad.stderr
 
 
+def test_crash_phases_recipe_prints_every_ending():
+  result = recipe("crash_phases", "--checkpoint", os.path.join(RECIPES, os.pardir, "policies",
+                                                             "sync_plus.pt"),
+                  "--gate-angle", 60, 90, "--episodes", 12)
+  assert result.returncode == 0, result.stderr[-3000:]
+  rows = [line.split("|") for line in result.stdout.splitlines() if line.startswith("| ")][2:]
+  first = {row[1].strip(): float(row[2].strip(" %")) for row in rows}
+  assert list(first) == ["gate contact", "flipped", "other crashes", "success"]
+  assert sum(first.values()) <= 100.0 + 1e-6  # not passed is the rest
+  for row in rows:  # three rows (30, 10, 0 steps before) per ending that happened
+    assert row[3].strip() in ("30", "10", "0", "–")
+  bad = recipe("crash_phases", "--checkpoint", "x.pt", "--gate-angle", 50, 20)
+  assert bad.returncode != 0 and "--gate-angle=50 20; allowed values" in bad.stderr
+
+
 def test_seed_band_ends_where_the_shortest_seed_stops():
   finished = (np.array([0.0, 10.0, 20.0, 30.0, 40.0]), np.array([0.0, 0.1, 0.2, 0.3, 0.4]))
   stopped = (np.array([0.0, 15.0, 25.0]), np.array([0.5, 0.5, 0.9]))
