@@ -345,6 +345,9 @@ def test_full_ranges_batches_after_frames_join_them_at_a_stalled_level(tmp_path)
   assert [level for _, level in levels] == pytest.approx([0.5, 0.5, 0.6, 0.6, 0.6, 0.7])
   result = run_recipe("ppo_sync_plus", tmp_path, "--full-ranges-batches-after-frames", "-1")
   assert result.returncode == 2 and "full_ranges_batches_after_frames" in result.stderr
+  result = run_recipe("ppo_sync_plus", tmp_path, "--full-ranges-batches-after-frames", "1000",
+                      "--full-ranges-batches", "1")
+  assert result.returncode == 2 and "full_ranges_batches >= 2" in result.stderr
 
 
 def test_widening_to_the_test_ranges_runs_beyond_the_full_train_ranges(tmp_path):

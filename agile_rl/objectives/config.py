@@ -336,6 +336,11 @@ class PPOConfig:
       raise ValueError(f"full_ranges_batches_after_frames="
                        f"{self.full_ranges_batches_after_frames!r} needs a "
                        "curriculum; allowed: 0 with curriculum='none'")
+    if self.full_ranges_batches_after_frames and self.full_ranges_batches == 1:
+      raise ValueError(f"full_ranges_batches_after_frames="
+                       f"{self.full_ranges_batches_after_frames!r} joins "
+                       "full_ranges_batches batches, which is 1; allowed: 0, or "
+                       "full_ranges_batches >= 2")
     if not 0 <= self.full_ranges_batches_from <= 1:
       raise ValueError(f"full_ranges_batches_from={self.full_ranges_batches_from!r}; "
                        "allowed values: [0, 1]")
