@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from agile_rl import controller_options
+from agile_rl import controller_options, load_policy
 from agile_rl.envs.initial_state import StartRanges
 from agile_rl.evaluation import (FlyToPoint, load_evaluation, markdown_table,
                                  run_episodes, summarize, wilson_interval,
@@ -225,6 +225,19 @@ def test_crossings_recipe_prints_its_table():
   assert sum(int(row.split("|")[2]) for row in rows[:2]) == 12
   bad = recipe("crossings", "--checkpoint", "x.pt", "--gate-angle", 120)
   assert bad.returncode != 0 and "--gate-angle=120.0; allowed values: 0 to 90" in bad.stderr
+
+
+def test_a_loaded_policy_flies_with_its_own_controller():
+  """run_episodes without controller options flies a `load_policy` policy
+  with the controller it was trained with (sync_plus: no D term), not
+  SPEC's: the same episodes as with them given, others than SPEC's."""
+  path = os.path.join(RECIPES, os.pardir, "policies", "sync_plus.pt")
+  policy = load_policy(path)
+  assert policy.controller_options == controller_options(path)
+  assert controller_options(path)["rate_d_gains"] != (1.0, 1.0, 1.0)
+  returns = lambda **options: run_episodes(policy, 8, num_envs=8, **options)["episodes"]["return"]
+  np.testing.assert_array_equal(returns(), returns(**controller_options(path)))
+  assert not np.array_equal(returns(), returns(rate_d_gains=(1.0, 1.0, 1.0)))
 
 
 def test_crash_phases_recipe_prints_every_ending():

@@ -56,9 +56,9 @@ TRAJECTORY_FIELDS = {
 
 
 def run_episodes(policy, episodes, ranges="train", seed=0, reward="sync",
-                 num_envs=1024, trajectories=0, rate_loop="control",
-                 gate_bonus=GATE_BONUS, rate_d_gains=D_GAINS,
-                 yaw_rate_max=OMEGA_MAX[2]):
+                 num_envs=1024, trajectories=0, rate_loop=None,
+                 gate_bonus=GATE_BONUS, rate_d_gains=None,
+                 yaw_rate_max=None):
   """Runs `episodes` deterministic episodes of `policy` and records each.
 
   Args:
@@ -74,7 +74,9 @@ def run_episodes(policy, episodes, ranges="train", seed=0, reward="sync",
       episode of the first simulations), for figures and videos.
     rate_loop, rate_d_gains, yaw_rate_max: the CTBR rate loop, its D gains
       [-] and its yaw-rate setpoint at |a3| = 1 [rad/s], as in `make_env`:
-      those the policy was trained with.
+      those the policy was trained with. None: the policy's own
+      (`load_policy` records them as its ``controller_options``), else
+      SPEC's ("control", the rl-games D gains, 3 rad/s).
     gate_bonus: the gate bonus in the recorded return, as in `make_env`.
 
   Returns:
@@ -84,6 +86,15 @@ def run_episodes(policy, episodes, ranges="train", seed=0, reward="sync",
   """
   _check_arguments(policy, episodes, ranges, reward, num_envs, trajectories,
                    gate_bonus)
+  # a policy flies as trained only with its controller (run 25's helper
+  # script without it: 16 % for a 78 % policy)
+  trained = getattr(policy, "controller_options", {})
+  if rate_loop is None:
+    rate_loop = trained.get("rate_loop", "control")
+  if rate_d_gains is None:
+    rate_d_gains = trained.get("rate_d_gains", D_GAINS)
+  if yaw_rate_max is None:
+    yaw_rate_max = trained.get("yaw_rate_max", OMEGA_MAX[2])
   num_envs = min(num_envs, episodes)
   trajectories = min(trajectories, num_envs)
   # Simulation i runs quota[i] episodes; together exactly `episodes`.

@@ -20,11 +20,14 @@ from agile_rl.transforms.ctbr import D_GAINS, OMEGA_MAX
 class DeterministicPolicy(TensorDictModuleBase):
   """Runs an actor with its mean action (no sampling), without gradients."""
 
-  def __init__(self, actor):
+  def __init__(self, actor, controller_options=None):
     super().__init__()
     self.actor = actor
     self.in_keys = ["observation"]
     self.out_keys = ["action"]
+    # the controller it was trained with (`controller_options`), which
+    # `run_episodes` uses unless told otherwise; {}: unknown
+    self.controller_options = dict(controller_options or {})
 
   def forward(self, tensordict):
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
@@ -148,9 +151,10 @@ def load_policy(path):
   training checkpoint: reads ``"observation"`` (19 float32) and writes
   ``"action"`` in [-1, 1]^4, for `make_env(..., **controller_options(path))`
   of any ``num_envs`` (the controller it was trained with). The file is read
-  as data (weights_only)."""
+  as data (weights_only). Its ``controller_options`` attribute holds them,
+  and `run_episodes` flies it with them unless given others."""
   state = read_policy(path)
   actor = build_actor(config_from_dict(state["config"]))
   actor.load_state_dict(state["actor"])
   actor.eval()
-  return DeterministicPolicy(actor)
+  return DeterministicPolicy(actor, controller_options(path))
