@@ -92,8 +92,10 @@ def main(argv=None):
       continue
     if name == "success":
       events = traversal[index]
-    else:  # the last step with an attitude (the crash step's is blanked)
-      events = np.array([np.flatnonzero(recorded[i])[-1] for i in index])
+    else:  # the last step with an attitude (the crash step's is blanked;
+      # a crash at the first step has none: its rows read NaN there)
+      events = np.array([np.flatnonzero(recorded[i])[-1] if recorded[i].any() else 0
+                         for i in index])
     for before in STEPS_BEFORE:
       step = np.maximum(events - before, 0)
       roll, pitch = roll_pitch(attitude[index, step])
