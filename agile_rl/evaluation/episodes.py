@@ -14,7 +14,7 @@ from torchrl.envs.utils import ExplorationType, RandomPolicy, set_exploration_ty
 from agile_rl.envs import make_env
 from agile_rl.envs.initial_state import TARGET_POSITION, start_ranges
 from agile_rl.envs.termination import MAX_EPISODE_STEPS, crash_cause
-from agile_rl.transforms.ctbr import D_GAINS, OMEGA_MAX
+from agile_rl.transforms.ctbr import SPEC_CONTROLLER
 from agile_rl.transforms.episode import CRASHED
 from agile_rl.transforms.rewards import GATE_BONUS, gate_plane_crossing, make_reward
 
@@ -86,15 +86,12 @@ def run_episodes(policy, episodes, ranges="train", seed=0, reward="sync",
   """
   _check_arguments(policy, episodes, ranges, reward, num_envs, trajectories,
                    gate_bonus)
-  # a policy flies as trained only with its controller (run 25's helper
-  # script without it: 16 % for a 78 % policy)
-  trained = getattr(policy, "controller_options", {})
-  if rate_loop is None:
-    rate_loop = trained.get("rate_loop", "control")
-  if rate_d_gains is None:
-    rate_d_gains = trained.get("rate_d_gains", D_GAINS)
-  if yaw_rate_max is None:
-    yaw_rate_max = trained.get("yaw_rate_max", OMEGA_MAX[2])
+  # a policy flies as trained only with its controller (without it, run
+  # 25's 78 % policy scored 16 %): given options, else the policy's, else SPEC's
+  given = {"rate_loop": rate_loop, "rate_d_gains": rate_d_gains,
+           "yaw_rate_max": yaw_rate_max}
+  controller = {**SPEC_CONTROLLER, **getattr(policy, "controller_options", {}),
+                **{name: value for name, value in given.items() if value is not None}}
   num_envs = min(num_envs, episodes)
   trajectories = min(trajectories, num_envs)
   # Simulation i runs quota[i] episodes; together exactly `episodes`.
@@ -103,8 +100,7 @@ def run_episodes(policy, episodes, ranges="train", seed=0, reward="sync",
 
   torch.manual_seed(seed)
   env = make_env(num_envs, reward=reward, ranges=ranges, seed=seed,
-                 training=False, rate_loop=rate_loop, gate_bonus=gate_bonus,
-                 rate_d_gains=rate_d_gains, yaw_rate_max=yaw_rate_max)
+                 training=False, gate_bonus=gate_bonus, **controller)
   if isinstance(policy, str):
     policy = RandomPolicy(env.action_spec)
   target = torch.as_tensor(TARGET_POSITION, dtype=torch.float32)

@@ -14,7 +14,7 @@ from agile_rl.objectives.checkpoint import (FORMAT, load_checkpoint, read_state,
                                             save_checkpoint)
 from agile_rl.objectives.config import PPOConfig, with_current_names
 from agile_rl.objectives.networks import make_actor_critic
-from agile_rl.transforms.ctbr import D_GAINS, OMEGA_MAX
+from agile_rl.transforms.ctbr import SPEC_CONTROLLER
 
 
 class DeterministicPolicy(TensorDictModuleBase):
@@ -141,9 +141,9 @@ def controller_options(path):
   before an option: SPEC's, "control", (1, 1, 1) and 3). A policy flies as
   trained only with them: ``make_env(n, **controller_options(path))``."""
   config = read_policy(path)["config"]
-  return {"rate_loop": config.get("rate_loop", "control"),
-          "rate_d_gains": tuple(config.get("rate_d_gains", D_GAINS)),
-          "yaw_rate_max": float(config.get("yaw_rate_max", OMEGA_MAX[2]))}
+  options = {name: config.get(name, spec) for name, spec in SPEC_CONTROLLER.items()}
+  return dict(options, rate_d_gains=tuple(options["rate_d_gains"]),
+              yaw_rate_max=float(options["yaw_rate_max"]))
 
 
 def load_policy(path):

@@ -52,6 +52,11 @@ P_GAINS = (25.0, 25.0, 10.0)
 """Proportional rate gains of eq. 3.1 [1/s]."""
 D_GAINS = (1.0, 1.0, 1.0)
 """Derivative rate gains of eq. 3.1 [-]."""
+SPEC_CONTROLLER = {"rate_loop": "control", "rate_d_gains": D_GAINS,
+                   "yaw_rate_max": OMEGA_MAX[2]}
+"""SPEC's controller as `make_env` keyword arguments: the rate loop at the
+60 Hz control rate, D gains [-], yaw-rate setpoint at |a3| = 1 [rad/s]; a
+policy file without these options was trained with them."""
 PREVIOUS_RATES_KEY = ("controller", "previous_body_rates")
 _DERIVATIVES = ("implicit", "backward")
 _RATE_LOOPS = ("control", "physics")
