@@ -94,6 +94,7 @@ def train(config, resume=None, recipe="ppo"):
                  rate_d_gains=config.rate_d_gains,
                  yaw_rate_max=config.yaw_rate_max,
                  passage_opening=config.passage_opening,
+                 passage_full_speed=config.passage_full_speed,
                  ranges=config.ranges, seed=config.seed,
                  staggered_start=config.staggered_start)
   # Beyond the thesis: widen the start ranges as the policy succeeds.

@@ -284,6 +284,38 @@ def test_passage_opening_is_an_option():
   PPOConfig(passage_opening=0.205)  # as typed
 
 
+@pytest.mark.parametrize("speeds, share", [((1.0, 1.0), 0.25), ((1.5, 2.5), 0.5),
+                                           ((4.0, 4.0), 1.0), ((7.0, 9.0), 1.0),
+                                           ((-1.0, 0.5), 0.0)])
+def test_passage_full_speed_pays_a_slow_crossing_in_proportion(speeds, share):
+  """With passage_full_speed = 4 m/s a passage through the centre earns
+  min(1, v_x / 4) of the scale, v_x averaged over the crossing step."""
+  passage, = [term for term in make_reward("sync_through_held", passage_full_speed=4.0)
+              if isinstance(term, GatePassage)]
+  velocity = lambda vx: torch.tensor([[vx, 0.0, 0.0]], dtype=torch.float64)
+  before = state([1.99, 0.0, 3.0]).set(("gate_passage", "paid"),
+                                       torch.zeros(1, 1, dtype=torch.bool))
+  before.set(("drone", "linear_velocity"), velocity(speeds[0]))
+  after = state([2.01, 0.0, 3.0]).set(("drone", "linear_velocity"), velocity(speeds[1]))
+  assert passage.term(before, after).item() == pytest.approx(100 * share)
+  assert after["gate_passage", "paid"].item()  # paid (if little): once only
+  # 0 (the default) pays any speed in full, and reads no velocity
+  assert GatePassage().term(state([1.99, 0.0, 3.0]).set(
+      ("gate_passage", "paid"), torch.zeros(1, 1, dtype=torch.bool)),
+      state([2.01, 0.0, 3.0])).item() == pytest.approx(100.0)
+
+
+def test_passage_full_speed_is_checked():
+  with pytest.raises(ValueError, match=r"passage_full_speed=-1.0; allowed values: >= 0 m/s"):
+    make_reward("sync_passage", passage_full_speed=-1)
+  with pytest.raises(ValueError, match=r"passage_full_speed=-2.0; allowed values: 0 \(off\) or > 0"):
+    PPOConfig(reward="sync_through_held", passage_full_speed=-2.0)
+  with pytest.raises(ValueError, match="passage_full_speed needs a reward with GatePassage; "
+                                       "allowed: .*'sync_through_held'.*got reward='sync'"):
+    PPOConfig(reward="sync", passage_full_speed=4.0)
+  assert PPOConfig(reward="sync_through_held", passage_full_speed=4.0).passage_full_speed == 4.0
+
+
 def test_gate_bonus_size_is_an_option():
   bonuses = [term.bonus for term in make_reward("sync", gate_bonus=1000.0)
              if isinstance(term, GateBonus)]

@@ -13,7 +13,7 @@ def make_env(num_envs, num_workers=1, reward="sync", ranges="train", seed=None,
              training=True, controller=None, rate_loop="control",
              rate_d_gains=D_GAINS, yaw_rate_max=OMEGA_MAX[2],
              gate_bonus=GATE_BONUS, passage_opening=PASSAGE_OPENING,
-             **base_kwargs):
+             passage_full_speed=0.0, **base_kwargs):
   """The swinging-gate task as the policy sees it.
 
   Args:
@@ -26,6 +26,9 @@ def make_env(num_envs, num_workers=1, reward="sync", ranges="train", seed=None,
     gate_bonus: the one-time gate bonus (the thesis's 100).
     passage_opening: miss distance [m] at which `GatePassage` pays nothing
       (rewards with that term only; see `make_reward`).
+    passage_full_speed: crossing speed [m/s, world x] from which
+      `GatePassage` pays in full, slower passages in proportion (0: any
+      speed; rewards with that term only).
     controller: a `CTBRController` (None: the default one, with `rate_loop`).
     rate_loop: "control" (the rate law once per control step, 60 Hz) or
       "physics" (at every physics substep, inside the base env).
@@ -44,7 +47,7 @@ def make_env(num_envs, num_workers=1, reward="sync", ranges="train", seed=None,
     The raw keys, ``("reward_terms", NAME)`` and ``"episode"`` stay available.
   """
   # bad names fail here, before any env is built
-  rewards = make_reward(reward, gate_bonus, passage_opening)
+  rewards = make_reward(reward, gate_bonus, passage_opening, passage_full_speed)
   if not yaw_rate_max >= 0:
     raise ValueError(f"yaw_rate_max={yaw_rate_max!r}; allowed values: >= 0 rad/s "
                      "(0 holds the heading)")

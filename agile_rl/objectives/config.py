@@ -31,6 +31,11 @@ class PPOConfig:
   """Miss distance [m] at which the `GatePassage` term of "sync_passage",
   "sync_velocity" and "sync_through" pays nothing: 0.205 (the drone touches
   the ring) or less, down to the bonus sphere's 0.1 to ask for its precision."""
+  passage_full_speed: float = 0.0
+  """Crossing speed [m/s, world x] from which the `GatePassage` term pays in
+  full; a slower passage earns min(1, v_x / passage_full_speed) of it, so
+  that creeping through the plane, where the swinging ring hits a drone that
+  does not move with it, is worth less than crossing fast. 0: any speed."""
   rate_loop: str = "control"
   """The CTBR rate loop: "control" (once per 60 Hz control step) or "physics"
   (at every physics substep, 240 Hz); see `make_env`."""
@@ -398,6 +403,14 @@ class PPOConfig:
       if GatePassage not in REWARDS[self.reward]:
         raise ValueError(
             "curriculum_passage_opening needs a reward with GatePassage; "
+            f"allowed: {rewards_with(GatePassage)} (got reward={self.reward!r})")
+    if self.passage_full_speed:
+      if not self.passage_full_speed > 0:
+        raise ValueError(f"passage_full_speed={self.passage_full_speed!r}; "
+                         "allowed values: 0 (off) or > 0 m/s")
+      if GatePassage not in REWARDS[self.reward]:
+        raise ValueError(
+            "passage_full_speed needs a reward with GatePassage; "
             f"allowed: {rewards_with(GatePassage)} (got reward={self.reward!r})")
     if not self.yaw_rate_max >= 0:
       raise ValueError(f"yaw_rate_max={self.yaw_rate_max!r}; allowed values: "

@@ -189,22 +189,35 @@ class GatePassage(OneTimeTerm):
   "sync_passage"): every safe passage is paid, more the nearer the centre, so
   the step from a passage 0.15 m off the centre to one inside the bonus
   sphere (0.1 m) is not one of all or nothing.
+
+  With ``full_speed`` > 0 [m/s] the passage is also paid by its speed through
+  the plane, min(1, v_x / full_speed), v_x the drone's world-x velocity
+  averaged over the crossing step: the ring swings in the plane at up to
+  5.4 m/s, so a slow crossing spends long enough in the ring's reach to be
+  hit unless it moves with the ring (run 24c's policy, hit in 59 % of its
+  starts, crossed at ~1.2 m/s; seed 0's, at ~4.5 m/s). 0: any speed in full.
   """
 
   name = "passage"
   memory = "gate_passage"
 
-  def __init__(self, scale=GATE_BONUS, opening=PASSAGE_OPENING):
+  def __init__(self, scale=GATE_BONUS, opening=PASSAGE_OPENING, full_speed=0.0):
     super().__init__()
     self.scale = float(scale)
     self.opening = float(opening)
+    self.full_speed = float(full_speed)
 
   def earned(self, tensordict, next_tensordict):
     crossing, miss = gate_plane_crossing(
         tensordict.get(("drone", "position")), next_tensordict.get(("drone", "position")),
         tensordict.get(("gate", "position")), next_tensordict.get(("gate", "position")))
     inside = crossing & (miss < self.opening)
-    return inside, self.scale * (1 - miss / self.opening).clamp_min(0)
+    amount = self.scale * (1 - miss / self.opening).clamp_min(0)
+    if self.full_speed > 0:
+      speed = 0.5 * (tensordict.get(("drone", "linear_velocity"))[..., 0:1]
+                     + next_tensordict.get(("drone", "linear_velocity"))[..., 0:1])
+      amount = amount * (speed / self.full_speed).clamp(0, 1)
+    return inside, amount
 
 
 class SyncReward(RewardTerm):
@@ -387,7 +400,8 @@ REWARDS = {
 }
 
 
-def make_reward(name, gate_bonus=GATE_BONUS, passage_opening=PASSAGE_OPENING):
+def make_reward(name, gate_bonus=GATE_BONUS, passage_opening=PASSAGE_OPENING,
+                passage_full_speed=0.0):
   """The reward function `name` as a `Compose` of its terms: the thesis's
   "target", "sparse" or "sync", or beyond the thesis "sync_progress" (sync +
   `GateProgress`), "sync_passage" (sync_progress + `GatePassage`) and
@@ -399,7 +413,9 @@ def make_reward(name, gate_bonus=GATE_BONUS, passage_opening=PASSAGE_OPENING):
   `SyncHeldAfterPassage`); `gate_bonus` is the
   one-time bonus of `GateBonus` (the thesis's 100), `passage_opening` [m] the
   miss distance at which `GatePassage` pays nothing (default: where the drone
-  touches the ring; the bonus sphere's 0.1 m asks for more precision)."""
+  touches the ring; the bonus sphere's 0.1 m asks for more precision),
+  `passage_full_speed` [m/s] the crossing speed from which it pays in full
+  (0: any speed)."""
   if name not in REWARDS:
     raise ValueError(f"reward={name!r}; allowed values: "
                      f"{', '.join(map(repr, REWARDS))}")
@@ -410,10 +426,14 @@ def make_reward(name, gate_bonus=GATE_BONUS, passage_opening=PASSAGE_OPENING):
   if not 0 < passage_opening <= PASSAGE_OPENING + 1e-9:  # 0.205 as typed
     raise ValueError(f"passage_opening={passage_opening!r}; allowed values: "
                      f"(0, {PASSAGE_OPENING:.3f}] m")
+  passage_full_speed = float(passage_full_speed)
+  if not passage_full_speed >= 0:
+    raise ValueError(f"passage_full_speed={passage_full_speed!r}; allowed "
+                     "values: >= 0 m/s (0: any speed in full)")
   def build(term):
     if term is GateBonus:
       return term(gate_bonus)
     if term is GatePassage:
-      return term(opening=passage_opening)
+      return term(opening=passage_opening, full_speed=passage_full_speed)
     return term()
   return Compose(*(build(term) for term in REWARDS[name]))
