@@ -20,7 +20,7 @@ import dataclasses
 
 import numpy as np
 
-from agile_rl import controller_options, load_policy
+from agile_rl import load_policy
 from agile_rl.envs.initial_state import RANGES
 from agile_rl.envs.termination import CRASH_CAUSES
 from agile_rl.evaluation import run_episodes
@@ -64,9 +64,10 @@ def main(argv=None):
   args = parse_args(argv)
   low, high = np.radians(args.gate_angle)
   ranges = dataclasses.replace(RANGES["train"], gate_angle=(low, high))
+  # the loaded policy flies with the controller it was trained with
   result = run_episodes(load_policy(args.checkpoint), args.episodes, ranges=ranges,
                         seed=args.seed, num_envs=args.episodes,
-                        trajectories=args.episodes, **controller_options(args.checkpoint))
+                        trajectories=args.episodes)
   episodes, paths = result["episodes"], result["trajectories"]
   # one episode per simulation: path i is the episode of simulation i
   order = np.argsort(episodes["simulation"])
