@@ -144,7 +144,8 @@ def train(config, resume=None, recipe="ppo"):
       privileged_critic=config.privileged_critic,
       observation_scales=config.observation_scales,
       normalize_value=config.normalize_value,
-      mirror_symmetric=config.mirror_symmetric, hidden_dtype=config.hidden_dtype)
+      mirror_symmetric=config.mirror_symmetric, hidden_dtype=config.hidden_dtype,
+      action_std_min=config.action_std_min)
   value_norm = critic.module.value_norm  # None without normalize_value
   action_head = next(m for m in actor.modules() if isinstance(m, GaussianHead))
   current_gaussian = LastGaussian(action_head)  # what the loss's pass computed
@@ -367,7 +368,7 @@ def train(config, resume=None, recipe="ppo"):
           # entropy of the Gaussian before squashing [nats]: 4 log-stds + const
           "train/entropy": (action_head.log_std.sum()
                             + 2 * np.log(2 * np.pi * np.e)).item(),
-          "train/action_std": action_head.log_std.exp().mean().item(),
+          "train/action_std": action_head.log_std.exp().clamp(min=action_head.std_min).mean().item(),
           "train/value_target_mean": batch["value_target"].mean().item(),
           "train/value_target_std": batch["value_target"].std().item(),
           "train/reward": batch["next", "reward"].mean().item(),

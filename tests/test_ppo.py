@@ -758,3 +758,33 @@ def test_recipe_adapts_the_learning_rate_to_the_scheduled_kl_target(tmp_path):
   assert ("resumed with total_frames 2048 -> 2560; kl_target_final (new since "
           "the checkpoint) 0.001; kl_estimate (new since the checkpoint) "
           "'analytic' (its run had 'sampled')") in result.stderr
+
+
+def test_action_std_min_floors_the_scale_and_stops_its_gradient_there():
+  from agile_rl.objectives.networks import GaussianHead, make_actor_critic
+  from agile_rl.objectives.policy import build_actor
+  stds = torch.tensor([0.1, 0.3, 0.05, 0.5])
+  observation = torch.randn(8, 19)
+  actor, _, _ = make_actor_critic((32,), (32,), action_std_min=0.2)
+  head = next(m for m in actor.modules() if isinstance(m, GaussianHead))
+  with torch.no_grad():
+    head.log_std.copy_(stds.log())
+  _, scale = head(observation)
+  torch.testing.assert_close(scale, torch.tensor([0.2, 0.3, 0.2, 0.5]).expand(8, 4))
+  scale.sum().backward()
+  gradient = head.log_std.grad  # d(8 * exp(log_std)) / d(log_std) where not floored
+  assert gradient[0] == 0 and gradient[2] == 0
+  torch.testing.assert_close(gradient[[1, 3]], 8 * stds[[1, 3]])
+  # without the floor (the default) the scale is exp(log_std), however small
+  plain, _, _ = make_actor_critic((32,), (32,))
+  plain_head = next(m for m in plain.modules() if isinstance(m, GaussianHead))
+  with torch.no_grad():
+    plain_head.log_std.copy_(stds.log())
+  torch.testing.assert_close(plain_head(observation)[1], stds.expand(8, 4))
+  # a policy file's actor is built with its run's floor
+  built = build_actor(PPOConfig(action_std_min=0.2))
+  assert next(m for m in built.modules() if isinstance(m, GaussianHead)).std_min == 0.2
+  for bad in (-0.1, 1.0):
+    with pytest.raises(ValueError, match=re.escape(
+        f"action_std_min={bad!r}; allowed values: [0, 1) (0: no floor)")):
+      PPOConfig(action_std_min=bad)

@@ -121,6 +121,16 @@ class PPOConfig:
   "normal" is rl-games' Gaussian whose samples the controller clips."""
   initial_log_std: float = -0.5
   """Initial log standard deviation of the actions (std 0.61 of a [-1, 1] range)."""
+  action_std_min: float = 0.0
+  """Beyond the thesis: a floor under the actions' standard deviation (the
+  Gaussian's, before the tanh; 0: none, the thesis's trainer). The std is a
+  learned parameter that falls through a run; it fell fastest during the
+  curriculum's stalled levels (seed 1's runs 22a, 25a, 25b, 26b: 0.024-0.028
+  at 40 M against 0.038-0.056 in runs that reached the full ranges,
+  docs/learning.md, session 27), so the exploration a wider swing needs is
+  gone by the time it comes. Below the floor the std's gradient is zero and
+  the run follows its path without the floor until the std first reaches it.
+  Deterministic evaluation does not depend on it."""
 
   # --- PPO ------------------------------------------------------------------
   gamma: float = 0.99
@@ -427,6 +437,9 @@ class PPOConfig:
     for name in ("lr", "gamma", "lmbda", "clip_epsilon"):
       if not 0 < getattr(self, name) <= 1:
         raise ValueError(f"{name}={getattr(self, name)!r}; allowed values: (0, 1]")
+    if not 0 <= self.action_std_min < 1:
+      raise ValueError(f"action_std_min={self.action_std_min!r}; allowed values: "
+                       "[0, 1) (0: no floor)")
     if not 0 < self.lr_min <= min(self.lr, LR_MAX):
       raise ValueError(f"lr_min={self.lr_min!r}; allowed values: "
                        f"(0, min(lr={self.lr!r}, {LR_MAX:g})]")

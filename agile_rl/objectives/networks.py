@@ -107,12 +107,14 @@ class GaussianHead(nn.Module):
   mirror image of its action for the mirrored observation (`symmetry`), so
   the policy is exactly equivariant, pi(M o) = M pi(o): a flight mirrored in
   y is flown mirrored, and a drone on the gate's axis before a still ring
-  gets no sideways command of the network's own."""
+  gets no sideways command of the network's own. ``std_min``: a floor under
+  the scale (0: none)."""
 
   def __init__(self, norm, hidden, activation, initial_log_std, mirror_symmetric=False,
-               hidden_dtype="float32"):
+               hidden_dtype="float32", std_min=0.0):
     super().__init__()
     self.norm = norm
+    self.std_min = float(std_min)
     self.mirror_symmetric = mirror_symmetric
     self.hidden_dtype = hidden_dtype
     # not in the state dict: constants, and older checkpoints load as they are
@@ -135,8 +137,10 @@ class GaussianHead(nn.Module):
       loc = 0.5 * (loc + mirrored * self.action_signs.to(loc.dtype))
     else:
       loc = run_mlp(self.mlp, self.norm(observation), self.hidden_dtype)
-    scale = self.log_std.exp().expand_as(loc)
-    return loc, scale
+    scale = self.log_std.exp()
+    if self.std_min:  # a floor: no gradient pushes the std below it
+      scale = scale.clamp(min=self.std_min)
+    return loc, scale.expand_as(loc)
 
 
 class CriticBody(nn.Module):
@@ -187,7 +191,8 @@ def make_actor_critic(actor_hidden=(256, 256, 128), critic_hidden=(256, 256, 128
                       activation=nn.ELU, distribution="tanh_normal",
                       initial_log_std=-0.5, privileged_critic=False,
                       observation_scales="running", normalize_value=False,
-                      mirror_symmetric=False, hidden_dtype="float32"):
+                      mirror_symmetric=False, hidden_dtype="float32",
+                      action_std_min=0.0):
   """(actor, critic, observation norm).
 
   The actor maps ``"observation"`` to ``"action"`` in [-1, 1]^4 and its
@@ -211,6 +216,8 @@ def make_actor_critic(actor_hidden=(256, 256, 128), critic_hidden=(256, 256, 128
   the thesis), by averaging each network over a state and its mirror image.
   ``hidden_dtype``: "float32", or "bfloat16" for the hidden layers of both
   networks (`run_mlp`); normalisation and output layers stay float32.
+  ``action_std_min``: a floor under the Gaussian's scale (before the tanh;
+  0: none), beyond the thesis.
   """
   if distribution not in DISTRIBUTIONS:
     raise ValueError(f"distribution={distribution!r}; allowed values: "
@@ -225,7 +232,8 @@ def make_actor_critic(actor_hidden=(256, 256, 128), critic_hidden=(256, 256, 128
   if observation_scales == "fixed":
     norm.freeze(FIXED_OBSERVATION_MEAN, FIXED_OBSERVATION_STD)
   head = TensorDictModule(GaussianHead(norm, actor_hidden, activation,
-                                       initial_log_std, mirror_symmetric, hidden_dtype),
+                                       initial_log_std, mirror_symmetric, hidden_dtype,
+                                       action_std_min),
                           in_keys=["observation"], out_keys=["loc", "scale"])
   if distribution == "tanh_normal":
     dist_class, dist_kwargs = TanhNormal, {"low": -1.0, "high": 1.0}

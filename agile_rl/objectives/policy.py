@@ -46,7 +46,8 @@ def build_actor(config):
                                   distribution=config.distribution,
                                   initial_log_std=config.initial_log_std,
                                   mirror_symmetric=config.mirror_symmetric,
-                                  hidden_dtype=config.hidden_dtype)
+                                  hidden_dtype=config.hidden_dtype,
+                                  action_std_min=config.action_std_min)
   return actor
 
 
