@@ -355,6 +355,8 @@ def train(config, resume=None, recipe="ppo"):
       ended = batch["next", "done"].squeeze(-1)
       outcomes = batch["next", "episode", "outcome"].squeeze(-1)
       outcome = outcomes[ended]
+      with torch.no_grad():  # the scale the policy samples with, floor included
+        action_std = action_head.log_std.exp().clamp(min=action_head.std_min)
       values = {
           "train/env_steps_per_s": batch.numel() / (updated - start),
           "train/update_share": (updated - collected) / (updated - start),
@@ -366,9 +368,8 @@ def train(config, resume=None, recipe="ppo"):
           "train/grad_norm_actor": float(np.mean(grad_norms["actor"])),
           "train/grad_norm_critic": float(np.mean(grad_norms["critic"])),
           # entropy of the Gaussian before squashing [nats]: 4 log-stds + const
-          "train/entropy": (action_head.log_std.sum()
-                            + 2 * np.log(2 * np.pi * np.e)).item(),
-          "train/action_std": action_head.log_std.exp().clamp(min=action_head.std_min).mean().item(),
+          "train/entropy": (action_std.log().sum() + 2 * np.log(2 * np.pi * np.e)).item(),
+          "train/action_std": action_std.mean().item(),
           "train/value_target_mean": batch["value_target"].mean().item(),
           "train/value_target_std": batch["value_target"].std().item(),
           "train/reward": batch["next", "reward"].mean().item(),

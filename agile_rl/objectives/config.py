@@ -125,12 +125,15 @@ class PPOConfig:
   """Beyond the thesis: a floor under the actions' standard deviation (the
   Gaussian's, before the tanh; 0: none, the thesis's trainer). The std is a
   learned parameter that falls through a run; it fell fastest during the
-  curriculum's stalled levels (seed 1's runs 22a, 25a, 25b, 26b: 0.024-0.028
+  curriculum's stalled levels (seed 1's runs 22a, 25a, 25b, 26b: 0.023-0.028
   at 40 M against 0.038-0.056 in runs that reached the full ranges,
   docs/learning.md, session 27), so the exploration a wider swing needs is
   gone by the time it comes. Below the floor the std's gradient is zero and
   the run follows its path without the floor until the std first reaches it.
-  Deterministic evaluation does not depend on it."""
+  Deterministic evaluation does not depend on it. 0.1 on seed 1 (run 27a):
+  94.3 % success on the train ranges and 82.5 % on the test ranges against
+  28.5 % and 26.0 % (run 22a, the same path until the floor bound at 12.9 M);
+  one seed, so off by default."""
 
   # --- PPO ------------------------------------------------------------------
   gamma: float = 0.99
