@@ -356,7 +356,7 @@ def train(config, resume=None, recipe="ppo"):
       outcomes = batch["next", "episode", "outcome"].squeeze(-1)
       outcome = outcomes[ended]
       with torch.no_grad():  # the scale the policy samples with, floor included
-        action_std = action_head.log_std.exp().clamp(min=action_head.std_min)
+        action_std = action_head.std()
       values = {
           "train/env_steps_per_s": batch.numel() / (updated - start),
           "train/update_share": (updated - collected) / (updated - start),

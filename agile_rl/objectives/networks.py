@@ -137,10 +137,15 @@ class GaussianHead(nn.Module):
       loc = 0.5 * (loc + mirrored * self.action_signs.to(loc.dtype))
     else:
       loc = run_mlp(self.mlp, self.norm(observation), self.hidden_dtype)
-    scale = self.log_std.exp()
+    return loc, self.std().expand_as(loc)
+
+  def std(self):
+    """The standard deviation of each of the 4 actions (pre-tanh action
+    units, dimensionless), the floor ``std_min`` included."""
+    std = self.log_std.exp()
     if self.std_min:  # a floor: no gradient pushes the std below it
-      scale = scale.clamp(min=self.std_min)
-    return loc, scale.expand_as(loc)
+      std = std.clamp(min=self.std_min)
+    return std
 
 
 class CriticBody(nn.Module):
