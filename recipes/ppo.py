@@ -148,6 +148,9 @@ def train(config, resume=None, recipe="ppo"):
       action_std_min=config.action_std_min)
   value_norm = critic.module.value_norm  # None without normalize_value
   action_head = next(m for m in actor.modules() if isinstance(m, GaussianHead))
+  if config.compile_networks:  # in place: parameters and state dicts stay the same
+    action_head.compile()
+    critic.module.compile()
   current_gaussian = LastGaussian(action_head)  # what the loss's pass computed
 
   # --- PPO loss and GAE ------------------------------------------------------

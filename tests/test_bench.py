@@ -14,7 +14,8 @@ TINY = {
     "collect": ["--num-envs", "16", "--horizon", "4", "--nthread", "1",
                 "--torch-threads", "1", "--rounds", "2", "--batches", "1"],
     "update": ["--num-envs", "16", "--horizon", "8", "--minibatch-size", "64",
-               "--iterations", "2", "--rounds", "1"],
+               "--iterations", "2", "--rounds", "1", "--variants", "ppo_sync",
+               "ppo_sync_bf16", "ppo_sync_plus", "ppo_sync_plus_bf16"],  # compiling: test_ppo
     "train": ["--num-envs", "16", "--minibatch-size", "64", "--frames", "1024",
               "--eval-every", "1", "--eval-episodes", "8"],
 }
@@ -53,3 +54,11 @@ def test_unknown_benchmark_is_refused():
                        capture_output=True, text=True, timeout=120)
   assert out.returncode == 2
   assert "invalid choice: 'fast'" in out.stderr and "'collect'" in out.stderr
+
+
+def test_update_benchmark_refuses_an_unknown_variant():
+  out = subprocess.run([sys.executable, "-m", "agile_rl.bench", "update",
+                        "--variants", "ppo_sync", "ppo_fast"],
+                       capture_output=True, text=True, timeout=120)
+  assert out.returncode == 1
+  assert "--variants ppo_fast: allowed values: ppo_sync, ppo_sync_bf16" in out.stderr

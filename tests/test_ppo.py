@@ -788,3 +788,48 @@ def test_action_std_min_floors_the_scale_and_stops_its_gradient_there():
     with pytest.raises(ValueError, match=re.escape(
         f"action_std_min={bad!r}; allowed values: [0, 1) (0: no floor)")):
       PPOConfig(action_std_min=bad)
+
+
+def test_compile_networks_keeps_outputs_gradients_and_state_dicts(tmp_path):
+  """--compile-networks compiles the Gaussian head and the critic body in place
+  (`nn.Module.compile`): outputs and gradients those of the eager modules to
+  float rounding, the forward hook the closed-form KL reads still fires, the
+  state dict keys unchanged, so checkpoints and policy files load either way;
+  and the recipe trains with it."""
+  import copy
+  from agile_rl.objectives.kl import LastGaussian
+  from agile_rl.objectives.networks import GaussianHead, make_actor_critic
+  actor, critic, _ = make_actor_critic((32,), (32,), privileged_critic=True,
+                                       normalize_value=True, mirror_symmetric=True)
+  eager_actor, eager_critic = copy.deepcopy(actor), copy.deepcopy(critic)
+  head = next(m for m in actor.modules() if isinstance(m, GaussianHead))
+  keys = (list(actor.state_dict()), list(critic.state_dict()))
+  head.compile()
+  critic.module.compile()
+  assert (list(actor.state_dict()), list(critic.state_dict())) == keys
+  last = LastGaussian(head)
+  torch.manual_seed(0)
+  observation = torch.randn(64, 19)
+  privileged = [torch.rand(64, 1), torch.randn(64, 1), torch.randn(64, 1)]
+  eager_head = next(m for m in eager_actor.modules() if isinstance(m, GaussianHead))
+  for module, reference, inputs in ((head, eager_head, [observation]),
+                                    (critic.module, eager_critic.module,
+                                     [observation, *privileged])):
+    compiled_out, eager_out = module(*inputs), reference(*inputs)
+    compiled_out = compiled_out if isinstance(compiled_out, tuple) else (compiled_out,)
+    eager_out = eager_out if isinstance(eager_out, tuple) else (eager_out,)
+    for a, b in zip(compiled_out, eager_out):
+      torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
+    sum(out.square().sum() for out in compiled_out).backward()
+    sum(out.square().sum() for out in eager_out).backward()
+    for (name, a), b in zip(module.named_parameters(), reference.parameters()):
+      torch.testing.assert_close(a.grad, b.grad, rtol=1e-4, atol=1e-6, msg=name)
+  assert last.loc is not None and last.loc.shape == (64, 4)
+  # the recipe with the option: one iteration, a checkpoint that loads as any
+  result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "512",
+                      "--logger", "csv", "--compile-networks", "true")
+  assert result.returncode == 0, result.stderr[-3000:]
+  checkpoint = os.path.join(tmp_path, "ppo_sync_plus_s0", "checkpoint.pt")
+  assert load_checkpoint(checkpoint)["config"]["compile_networks"] is True
+  policy = load_policy(checkpoint)
+  assert policy(TensorDict({"observation": torch.zeros(19)}))["action"].shape == (4,)

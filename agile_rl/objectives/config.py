@@ -116,6 +116,12 @@ class PPOConfig:
   float32's subnormals flushed, the update of ppo_sync ran 1.9x and of
   ppo_sync_plus 1.3x as fast (`python -m agile_rl.bench update`, README);
   off until a run shows learning unchanged."""
+  compile_networks: bool = False
+  """Compile the actor's and the critic's networks with `torch.compile`
+  (inductor, in place: state dicts and checkpoints unchanged) for collection,
+  GAE and the update. Speed only; the compiled kernels round differently, so
+  a run leaves the eager run's float path. The first iterations pay the
+  compilation (about a minute on 2 cores; cached across runs)."""
   distribution: str = "tanh_normal"
   """"tanh_normal" keeps actions in [-1, 1] with exact log-probabilities;
   "normal" is rl-games' Gaussian whose samples the controller clips."""
