@@ -54,6 +54,11 @@ def parse_args(argv=None):
                       help="also render recorded episodes to this gif")
   parser.add_argument("--video-episodes", type=int, default=2,
                       help="recorded episodes in the gif, one after the other")
+  parser.add_argument("--hide-gate-after-passage", choices=["true", "false"],
+                      default=None,
+                      help="the observation shows a still ring after the passage "
+                           "(make_env; beyond the thesis); default: as the "
+                           "policy was trained")
   parser.add_argument("--threads", type=int, default=None,
                       help="torch threads (default: torch's)")
   args = parser.parse_args(argv)
@@ -83,6 +88,8 @@ def main(argv=None):
   else:
     policy, reward, name, thesis_policy = "random", args.reward or "sync", "random", "random"
     controller = {}
+  if args.hide_gate_after_passage is not None:
+    controller["hide_gate_after_passage"] = args.hide_gate_after_passage == "true"
   out = args.out or os.path.join("results", f"{name}_{args.ranges}")
 
   start = time.perf_counter()

@@ -96,7 +96,8 @@ def train(config, resume=None, recipe="ppo"):
                  passage_opening=config.passage_opening,
                  passage_full_speed=config.passage_full_speed,
                  ranges=config.ranges, seed=config.seed,
-                 staggered_start=config.staggered_start)
+                 staggered_start=config.staggered_start,
+                 hide_gate_after_passage=config.hide_gate_after_passage)
   # Beyond the thesis: widen the start ranges as the policy succeeds.
   curriculum = None
   if config.curriculum != "none":
@@ -469,7 +470,8 @@ def evaluate(policy, config, trajectories=0):
                         num_envs=config.eval_episodes, trajectories=trajectories,
                         rate_loop=config.rate_loop, gate_bonus=config.gate_bonus,
                         rate_d_gains=config.rate_d_gains,
-                        yaw_rate_max=config.yaw_rate_max)
+                        yaw_rate_max=config.yaw_rate_max,
+                        hide_gate_after_passage=config.hide_gate_after_passage)
   summary = summarize(result["episodes"])
   scalars = {f"{name}_rate": summary[name]["rate"]
              for name in ("success", "crashed", "not_passed", "strict_success")}

@@ -339,3 +339,24 @@ def test_training_logs_an_evaluation_clip_to_wandb(tmp_path):
   assert Image.open(clip).n_frames > 1
   media = list((tmp_path / "ppo_sync_s0" / "wandb").glob("offline-run-*/files/media/videos/eval/*.gif"))
   assert len(media) == 1
+
+
+def test_hiding_the_gate_after_the_passage_holds_the_hover():
+  """Run 27a's committed policy follows the swinging ring after its passage
+  (ending ~0.8 m from the target after swings of 45-55 degrees); shown a
+  still ring once through, the same policy hovers at the target, and its
+  passages are the same (the observation changes only behind the plane)."""
+  import dataclasses
+  from agile_rl.envs.initial_state import RANGES
+  path = os.path.join(RECIPES, os.pardir, "policies", "sync_plus_std_floor.pt")
+  policy = load_policy(path)
+  assert "hide_gate_after_passage" not in policy.controller_options  # trained without
+  ranges = dataclasses.replace(RANGES["train"], gate_angle=tuple(np.radians([45, 55])))
+  flown = {hide: run_episodes(policy, 16, ranges=ranges, num_envs=16,
+                              hide_gate_after_passage=hide)["episodes"]
+           for hide in (False, True)}
+  np.testing.assert_array_equal(flown[False]["traversal_step"], flown[True]["traversal_step"])
+  passed = flown[True]["outcome"] == SUCCESS
+  assert passed.sum() >= 12
+  assert np.median(flown[False]["final_distance"][passed]) > 0.4
+  assert np.median(flown[True]["final_distance"][passed]) < 0.2

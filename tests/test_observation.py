@@ -1,6 +1,7 @@
 """The 19-number observation, checked against a hand-made concatenation."""
 
 import numpy as np
+import pytest
 import torch
 from tensordict import TensorDict
 from torchrl.envs import TransformedEnv
@@ -56,3 +57,53 @@ def test_check_env_specs_with_observation():
   env = TransformedEnv(make_base_env(8, num_workers=2, seed=0), GateObservation())
   check_env_specs(env)
   env.close()
+
+
+def test_hide_gate_after_passage_shows_a_still_ring_behind_the_plane_only():
+  """The gate terms of the observation are a still ring's (rest centre -
+  drone, zero velocity) exactly when a passage memory is set and the drone
+  is beyond the gate plane (x >= 2 m); everything else is untouched."""
+  from agile_rl.transforms import HideGateAfterPassage
+  from agile_rl.transforms.observation import GATE_REST_CENTRE
+  observation = torch.randn(4, 19)
+  observation[:, 0] = torch.tensor([3.0, 3.0, 1.9, 3.5])  # drone x [m]
+  bonus = torch.tensor([[True], [False], [True], [False]])
+  passage = torch.tensor([[False], [False], [False], [True]])
+  td = TensorDict({"observation": observation.clone(), ("gate_bonus", "paid"): bonus,
+                   ("gate_passage", "paid"): passage}, batch_size=[4])
+  hide = HideGateAfterPassage([("gate_bonus", "paid"), ("gate_passage", "paid")])
+  out = hide(td)["observation"]
+  hidden = torch.tensor([True, False, False, True])  # passed and behind the plane
+  torch.testing.assert_close(out[~hidden], observation[~hidden], rtol=0, atol=0)
+  still = observation[hidden].clone()
+  still[:, 7:10] = torch.tensor(GATE_REST_CENTRE) - still[:, 0:3]
+  still[:, 16:19] = 0
+  torch.testing.assert_close(out[hidden], still, rtol=0, atol=0)
+  assert GATE_REST_CENTRE == (2.0, 0.0, 3.0)
+
+
+def test_make_env_hides_the_gate_after_the_rewards_memories():
+  from agile_rl.envs import make_env
+  from agile_rl.envs.make_env import find_transforms
+  from agile_rl.transforms import GateBonus, GatePassage, HideGateAfterPassage
+  env = make_env(4, reward="sync_through_held", seed=0, hide_gate_after_passage=True)
+  (hide,) = find_transforms(env, HideGateAfterPassage)
+  assert hide.in_keys[1:] == [("gate_bonus", "paid"), ("gate_passage", "paid")]
+  order = [type(t) for t in env.transform]  # after the reward terms, which write them
+  assert order.index(HideGateAfterPassage) > max(
+      i for i, t in enumerate(env.transform) if find_transforms_in(t, (GateBonus, GatePassage)))
+  td = env.reset()  # nothing passed yet: the ring as it is
+  torch.testing.assert_close(td["observation"][:, 7:10],
+                             (td["gate", "position"] - td["drone", "position"]).float())
+  check_env_specs(env)
+  with pytest.raises(ValueError, match="hide_gate_after_passage=True needs a reward "
+                     "with a gate bonus or passage term; reward='target' has none"):
+    make_env(4, reward="target", hide_gate_after_passage=True)
+
+
+def find_transforms_in(transform, kinds):
+  """Whether `transform` is, or (a Compose) holds, one of `kinds`."""
+  from torchrl.envs import Compose
+  if isinstance(transform, Compose):
+    return any(find_transforms_in(child, kinds) for child in transform)
+  return isinstance(transform, kinds)

@@ -833,3 +833,18 @@ def test_compile_networks_keeps_outputs_gradients_and_state_dicts(tmp_path):
   assert load_checkpoint(checkpoint)["config"]["compile_networks"] is True
   policy = load_policy(checkpoint)
   assert policy(TensorDict({"observation": torch.zeros(19)}))["action"].shape == (4,)
+
+
+def test_a_run_with_the_gate_hidden_after_passage_records_it_for_its_policy(tmp_path):
+  """--hide-gate-after-passage trains on the hidden observation and the
+  checkpoint says so: `controller_options` (which the evaluator flies a
+  policy with) carries it; a policy trained without it has no such key."""
+  from agile_rl import controller_options
+  result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "512",
+                      "--logger", "csv", "--hide-gate-after-passage", "true")
+  assert result.returncode == 0, result.stderr[-3000:]
+  checkpoint = os.path.join(tmp_path, "ppo_sync_plus_s0", "checkpoint.pt")
+  assert controller_options(checkpoint)["hide_gate_after_passage"] is True
+  assert load_policy(checkpoint).controller_options["hide_gate_after_passage"] is True
+  plain = os.path.join(ROOT, "policies", "sync_plus_std_floor.pt")
+  assert "hide_gate_after_passage" not in controller_options(plain)

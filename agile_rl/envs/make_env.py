@@ -5,15 +5,15 @@ from torchrl.envs import Compose, TransformedEnv
 from agile_rl.envs.factory import make_base_env
 from agile_rl.transforms.ctbr import D_GAINS, OMEGA_MAX, CTBRController
 from agile_rl.transforms.episode import EpisodeStats
-from agile_rl.transforms.observation import GateObservation
-from agile_rl.transforms.rewards import GATE_BONUS, PASSAGE_OPENING, make_reward
+from agile_rl.transforms.observation import GateObservation, HideGateAfterPassage
+from agile_rl.transforms.rewards import GATE_BONUS, PASSAGE_OPENING, OneTimeTerm, make_reward
 
 
 def make_env(num_envs, num_workers=1, reward="sync", ranges="train", seed=None,
              training=True, controller=None, rate_loop="control",
              rate_d_gains=D_GAINS, yaw_rate_max=OMEGA_MAX[2],
              gate_bonus=GATE_BONUS, passage_opening=PASSAGE_OPENING,
-             passage_full_speed=0.0, **base_kwargs):
+             passage_full_speed=0.0, hide_gate_after_passage=False, **base_kwargs):
   """The swinging-gate task as the policy sees it.
 
   Args:
@@ -38,16 +38,26 @@ def make_env(num_envs, num_workers=1, reward="sync", ranges="train", seed=None,
     yaw_rate_max: yaw-rate setpoint [rad/s, body frame] at |a3| = 1 of the
       default controller (SPEC's choice: 3); 0 holds the heading: the rate
       loop keeps the yaw rate at zero whatever the policy's a3.
+    hide_gate_after_passage: after the passage through the ring, the
+      observation shows the ring hanging still (`HideGateAfterPassage`;
+      beyond the thesis; rewards with a gate bonus or passage term only).
 
   Returns:
     ``TransformedEnv(make_base_env(...), Compose(CTBRController,
-    GateObservation, <reward terms>, EpisodeStats))``. Policy-facing keys:
+    GateObservation, <reward terms>, [HideGateAfterPassage,] EpisodeStats))``. Policy-facing keys:
     ``"observation"`` (19 float32, see GateObservation) and ``"action"`` in
     [-1, 1]^4 (collective thrust, roll, pitch, yaw rate; see CTBRController).
     The raw keys, ``("reward_terms", NAME)`` and ``"episode"`` stay available.
   """
   # bad names fail here, before any env is built
   rewards = make_reward(reward, gate_bonus, passage_opening, passage_full_speed)
+  after_rewards = []  # transforms that read the rewards' memories of the step's end
+  if hide_gate_after_passage:
+    passage_keys = [term.paid_key for term in rewards if isinstance(term, OneTimeTerm)]
+    if not passage_keys:
+      raise ValueError(f"hide_gate_after_passage=True needs a reward with a gate "
+                       f"bonus or passage term; reward={reward!r} has none")
+    after_rewards.append(HideGateAfterPassage(passage_keys))
   if not yaw_rate_max >= 0:
     raise ValueError(f"yaw_rate_max={yaw_rate_max!r}; allowed values: >= 0 rad/s "
                      "(0 holds the heading)")
@@ -59,7 +69,7 @@ def make_env(num_envs, num_workers=1, reward="sync", ranges="train", seed=None,
   base = make_base_env(num_envs, num_workers, ranges=ranges, seed=seed,
                        training=training, **base_kwargs)
   return TransformedEnv(base, Compose(
-      controller, GateObservation(), rewards, EpisodeStats()))
+      controller, GateObservation(), rewards, *after_rewards, EpisodeStats()))
 
 
 def find_transforms(env, kind):

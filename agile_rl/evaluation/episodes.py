@@ -58,7 +58,7 @@ TRAJECTORY_FIELDS = {
 def run_episodes(policy, episodes, ranges="train", seed=0, reward="sync",
                  num_envs=1024, trajectories=0, rate_loop=None,
                  gate_bonus=GATE_BONUS, rate_d_gains=None,
-                 yaw_rate_max=None):
+                 yaw_rate_max=None, hide_gate_after_passage=None):
   """Runs `episodes` deterministic episodes of `policy` and records each.
 
   Args:
@@ -78,6 +78,9 @@ def run_episodes(policy, episodes, ranges="train", seed=0, reward="sync",
       (`load_policy` records them as its ``controller_options``), else
       SPEC's ("control", the rl-games D gains, 3 rad/s).
     gate_bonus: the gate bonus in the recorded return, as in `make_env`.
+    hide_gate_after_passage: the observation shows a still ring after the
+      passage (`make_env`); None: as the policy was trained (its
+      ``controller_options``), else off.
 
   Returns:
     ``{"episodes": {field: numpy array over episodes}, "trajectories":
@@ -89,7 +92,8 @@ def run_episodes(policy, episodes, ranges="train", seed=0, reward="sync",
   # a policy flies as trained only with its controller (without it, run
   # 25's 78 % policy scored 16 %): given options, else the policy's, else SPEC's
   given = {"rate_loop": rate_loop, "rate_d_gains": rate_d_gains,
-           "yaw_rate_max": yaw_rate_max}
+           "yaw_rate_max": yaw_rate_max,
+           "hide_gate_after_passage": hide_gate_after_passage}
   controller = {**SPEC_CONTROLLER, **getattr(policy, "controller_options", {}),
                 **{name: value for name, value in given.items() if value is not None}}
   num_envs = min(num_envs, episodes)

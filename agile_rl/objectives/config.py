@@ -116,6 +116,12 @@ class PPOConfig:
   float32's subnormals flushed, the update of ppo_sync ran 1.9x and of
   ppo_sync_plus 1.3x as fast (`python -m agile_rl.bench update`, README);
   off until a run shows learning unchanged."""
+  hide_gate_after_passage: bool = False
+  """Beyond the thesis: from the passage through the ring on, with the drone
+  beyond the gate plane, the observation shows the ring hanging still
+  (`HideGateAfterPassage`), so the policy hovers at the target instead of
+  following the swing. Recorded in policy files: the evaluator flies a policy
+  with it as trained (`controller_options`)."""
   compile_networks: bool = False
   """Compile the actor's and the critic's networks with `torch.compile`
   (inductor, in place: state dicts and checkpoints unchanged) for collection,

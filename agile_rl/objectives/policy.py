@@ -77,7 +77,7 @@ def _write_policy(policy_path, state, **fields):
 AVERAGE_MATCHING_FIELDS = ("actor_hidden", "distribution", "mirror_symmetric",
                            "hidden_dtype", "normalize_observations",
                            "observation_scales", "rate_loop", "rate_d_gains",
-                           "yaw_rate_max")
+                           "yaw_rate_max", "hide_gate_after_passage")
 
 
 def average_policies(paths, policy_path, **provenance):
@@ -139,12 +139,16 @@ def controller_options(path):
   """The `make_env` / `run_episodes` keyword arguments of the controller a
   policy file or checkpoint was trained with: ``{"rate_loop": ...,
   "rate_d_gains": (roll, pitch, yaw), "yaw_rate_max": rad/s}`` (files from
-  before an option: SPEC's, "control", (1, 1, 1) and 3). A policy flies as
-  trained only with them: ``make_env(n, **controller_options(path))``."""
+  before an option: SPEC's, "control", (1, 1, 1) and 3), and
+  ``"hide_gate_after_passage": True`` if its observation was trained so. A
+  policy flies as trained only with them: ``make_env(n, **controller_options(path))``."""
   config = read_policy(path)["config"]
   options = {name: config.get(name, spec) for name, spec in SPEC_CONTROLLER.items()}
-  return dict(options, rate_d_gains=tuple(options["rate_d_gains"]),
-              yaw_rate_max=float(options["yaw_rate_max"]))
+  options = dict(options, rate_d_gains=tuple(options["rate_d_gains"]),
+                 yaw_rate_max=float(options["yaw_rate_max"]))
+  if config.get("hide_gate_after_passage"):
+    options["hide_gate_after_passage"] = True
+  return options
 
 
 def load_policy(path):
