@@ -127,7 +127,8 @@ class PPOConfig:
   (inductor, in place: state dicts and checkpoints unchanged) for collection,
   GAE and the update. Speed only; the compiled kernels round differently, so
   a run leaves the eager run's float path. The first iterations pay the
-  compilation (about a minute on 2 cores; cached across runs)."""
+  compilation (about a minute on 2 cores; cached across runs). Measured no
+  faster here: 0.98-0.99x the update's samples/s (README, Performance)."""
   distribution: str = "tanh_normal"
   """"tanh_normal" keeps actions in [-1, 1] with exact log-probabilities;
   "normal" is rl-games' Gaussian whose samples the controller clips."""

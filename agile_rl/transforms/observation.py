@@ -68,8 +68,8 @@ class HideGateAfterPassage(Transform):
   Beyond the thesis. The passage is the one-time terms' memories of the
   step's end (`passage_keys`, e.g. ``("gate_bonus", "paid")``; any of them
   set), so place it after the reward terms. Why: trained policies follow the
-  swinging ring after their passage (run 27a's, at x ~ 3.9 m, moved in y with
-  0.6 of the ring's swing, correlation 1.00, ending 0.6-0.9 m from the
+  swinging ring after their passage (run 27a's, at x ~ 3.9 m, moved in y in
+  phase with the ring, 0.6-0.75 of its swing, ending 0.4-0.9 m from the
   target after swings of 0.5-1.6 rad) although nothing pays for it; they
   hover tightly after a still ring (0.08 m). With the ring hidden after the
   passage the same policy ends 0.08 m from the target whatever the swing
