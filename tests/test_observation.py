@@ -85,13 +85,13 @@ def test_hide_gate_after_passage_shows_a_still_ring_behind_the_plane_only():
 def test_make_env_hides_the_gate_after_the_rewards_memories():
   from agile_rl.envs import make_env
   from agile_rl.envs.make_env import find_transforms
-  from agile_rl.transforms import GateBonus, GatePassage, HideGateAfterPassage
+  from agile_rl.transforms import HideGateAfterPassage
+  from torchrl.envs import Compose
   env = make_env(4, reward="sync_through_held", seed=0, hide_gate_after_passage=True)
   (hide,) = find_transforms(env, HideGateAfterPassage)
   assert hide.in_keys[1:] == [("gate_bonus", "paid"), ("gate_passage", "paid")]
-  order = [type(t) for t in env.transform]  # after the reward terms, which write them
-  assert order.index(HideGateAfterPassage) > max(
-      i for i, t in enumerate(env.transform) if find_transforms_in(t, (GateBonus, GatePassage)))
+  order = [type(t) for t in env.transform]  # right after the reward terms, which write them
+  assert order.index(HideGateAfterPassage) == order.index(Compose) + 1
   td = env.reset()  # nothing passed yet: the ring as it is
   torch.testing.assert_close(td["observation"][:, 7:10],
                              (td["gate", "position"] - td["drone", "position"]).float())
@@ -100,10 +100,3 @@ def test_make_env_hides_the_gate_after_the_rewards_memories():
                      "with a gate bonus or passage term; reward='target' has none"):
     make_env(4, reward="target", hide_gate_after_passage=True)
 
-
-def find_transforms_in(transform, kinds):
-  """Whether `transform` is, or (a Compose) holds, one of `kinds`."""
-  from torchrl.envs import Compose
-  if isinstance(transform, Compose):
-    return any(find_transforms_in(child, kinds) for child in transform)
-  return isinstance(transform, kinds)

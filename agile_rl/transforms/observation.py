@@ -67,7 +67,8 @@ class HideGateAfterPassage(Transform):
 
   Beyond the thesis. The passage is the one-time terms' memories of the
   step's end (`passage_keys`, e.g. ``("gate_bonus", "paid")``; any of them
-  set), so place it after the reward terms. Why: trained policies follow the
+  set), so place it after the reward terms; `gate_plane_x` [m, world x] is
+  the gate plane's position (the hinge's). Why: trained policies follow the
   swinging ring after their passage (run 27a's, at x ~ 3.9 m, moved in y in
   phase with the ring, 0.6-0.75 of its swing, ending 0.4-0.9 m from the
   target after swings of 0.5-1.6 rad) although nothing pays for it; they
