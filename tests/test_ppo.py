@@ -790,6 +790,45 @@ def test_action_std_min_floors_the_scale_and_stops_its_gradient_there():
       PPOConfig(action_std_min=bad)
 
 
+def test_action_std_min_until_level_lifts_the_floor_where_the_levels_reach_it(tmp_path):
+  """--action-std-min-until-level 2.0: the floor (0.3, over a learned std
+  of 0.05) holds at levels 1.0 and 1.5 and is gone once the widening to
+  the test ranges is done, level 2.0 (promoted here by the patience every
+  two 512-step batches, one joined update); bad values are refused before
+  the run starts."""
+  config = PPOConfig(curriculum="start_state", curriculum_start=0.0,
+                     curriculum_widen_to="test", action_std_min=0.1,
+                     action_std_min_until_level=1.0)
+  assert [config.action_std_min_at(level) for level in (0.0, 0.9, 0.1 * 10, 1.5)] == [
+      0.1, 0.1, 0.0, 0.0]
+  result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "4096",
+                      "--curriculum-start", "1.0", "--curriculum-step", "0.5",
+                      "--curriculum-patience-frames", "600",
+                      "--curriculum-widen-to", "test", "--initial-log-std", "-3",
+                      "--action-std-min", "0.3", "--action-std-min-until-level", "2.0",
+                      "--logger", "csv")
+  assert result.returncode == 0, result.stderr[-3000:]
+  levels = logged_scalars(tmp_path, "ppo_sync_plus_s0", "curriculum_level")
+  assert [level for _, level in levels] == pytest.approx([1.5, 2.0, 2.0, 2.0])
+  # each row's std is the one its batch was collected and trained with,
+  # before that row's promotion
+  stds = [std for _, std in logged_scalars(tmp_path, "ppo_sync_plus_s0", "action_std")]
+  assert stds[:2] == pytest.approx([0.3, 0.3])
+  assert all(0.03 < std < 0.08 for std in stds[2:]), stds
+  for options, message in (
+      ({"curriculum": "none", "action_std_min": 0.1, "action_std_min_until_level": 1.0},
+       "needs curriculum='start_state' and action_std_min > 0"),
+      ({"curriculum": "start_state", "action_std_min_until_level": 1.0},
+       "needs curriculum='start_state' and action_std_min > 0"),
+      ({"curriculum": "start_state", "curriculum_start": 0.0, "action_std_min": 0.1,
+        "action_std_min_until_level": 1.5},  # no widening: the levels end at 1
+       "allowed values: 0 (never lifted) or (curriculum_start=0.0, 1]")):
+    with pytest.raises(ValueError, match=re.escape(message)):
+      PPOConfig(**options)
+  result = run_recipe("ppo_sync_plus", tmp_path, "--action-std-min-until-level", "2.5")
+  assert result.returncode == 2 and "action_std_min_until_level=2.5" in result.stderr
+
+
 def test_compile_networks_keeps_outputs_gradients_and_state_dicts(tmp_path):
   """--compile-networks compiles the Gaussian head and the critic body in place
   (`nn.Module.compile`): outputs and gradients those of the eager modules to

@@ -147,6 +147,14 @@ class PPOConfig:
   94.3 % success on the train ranges and 82.5 % on the test ranges against
   28.5 % and 26.0 % (run 22a, the same path until the floor bound at 12.9 M);
   one seed, so off by default."""
+  action_std_min_until_level: float = 0.0
+  """Beyond the thesis: lift the `action_std_min` floor once the start-state
+  curriculum's level reaches this (1.0: the train ranges; 2.0: the widening
+  to `curriculum_widen_to` done); 0: the floor holds throughout. The floor
+  carries the exploration through the curriculum's levels (run 27a) but
+  keeps the training passages noisier than the deterministic ones they are
+  judged by (run 28a: near misses of the 0.1 m bonus sphere), so it can end
+  where the ranges stop widening and the std fall on from there."""
 
   # --- PPO ------------------------------------------------------------------
   gamma: float = 0.99
@@ -456,6 +464,20 @@ class PPOConfig:
     if not 0 <= self.action_std_min < 1:
       raise ValueError(f"action_std_min={self.action_std_min!r}; allowed values: "
                        "[0, 1) (0: no floor)")
+    if self.action_std_min_until_level:
+      if self.curriculum != "start_state" or not self.action_std_min:
+        raise ValueError(
+            f"action_std_min_until_level={self.action_std_min_until_level!r} "
+            "needs curriculum='start_state' and action_std_min > 0 (got "
+            f"curriculum={self.curriculum!r}, action_std_min={self.action_std_min!r}); "
+            "allowed: 0 otherwise")
+      last = (2.0 if self.curriculum_widen_to != "none" or self.curriculum_ghost_widening
+              else 1.0)
+      if not self.curriculum_start < self.action_std_min_until_level <= last:
+        raise ValueError(
+            f"action_std_min_until_level={self.action_std_min_until_level!r}; "
+            f"allowed values: 0 (never lifted) or (curriculum_start="
+            f"{self.curriculum_start!r}, {last:g}], the curriculum's levels")
     if not 0 < self.lr_min <= min(self.lr, LR_MAX):
       raise ValueError(f"lr_min={self.lr_min!r}; allowed values: "
                        f"(0, min(lr={self.lr!r}, {LR_MAX:g})]")
@@ -463,6 +485,14 @@ class PPOConfig:
   @property
   def frames_per_batch(self):
     return self.num_envs * self.horizon
+
+  def action_std_min_at(self, level):
+    """The floor under the actions' std at the curriculum's `level`:
+    action_std_min, and 0 from action_std_min_until_level on (if set)."""
+    until = self.action_std_min_until_level
+    if until and level >= until - 1e-9:  # levels are sums of 0.1 steps
+      return 0.0
+    return self.action_std_min
 
   def kl_target_at(self, frames):
     """The adaptive schedule's KL target after `frames` env steps: kl_target,

@@ -108,7 +108,8 @@ class GaussianHead(nn.Module):
   the policy is exactly equivariant, pi(M o) = M pi(o): a flight mirrored in
   y is flown mirrored, and a drone on the gate's axis before a still ring
   gets no sideways command of the network's own. ``std_min``: a floor under
-  the scale (0: none)."""
+  the scale (0: none); an attribute, which the trainer lowers between
+  iterations with `PPOConfig.action_std_min_until_level`."""
 
   def __init__(self, norm, hidden, activation, initial_log_std, mirror_symmetric=False,
                hidden_dtype="float32", std_min=0.0):
