@@ -125,7 +125,7 @@ def train(config, resume=None, recipe="ppo"):
                                  close_start_share=config.close_start_share,
                                  close_start_depth=config.close_start_depth)
     return ranges
-  action_head = None  # made with the networks below
+  action_head = None  # made with the networks below, at the first level's floor
   def apply_curriculum():
     env.base_env.set_ranges(training_ranges(curriculum.ranges))
     if action_head is not None:  # --action-std-min-until-level
@@ -152,8 +152,6 @@ def train(config, resume=None, recipe="ppo"):
       action_std_min=config.action_std_min)
   value_norm = critic.module.value_norm  # None without normalize_value
   action_head = next(m for m in actor.modules() if isinstance(m, GaussianHead))
-  if curriculum is not None:  # the first level's floor; a resume sets its own
-    action_head.std_min = config.action_std_min_at(curriculum.level)
   if config.compile_networks:  # in place: parameters and state dicts stay the same
     action_head.compile()
     critic.module.compile()

@@ -471,6 +471,7 @@ class PPOConfig:
             "needs curriculum='start_state' and action_std_min > 0 (got "
             f"curriculum={self.curriculum!r}, action_std_min={self.action_std_min!r}); "
             "allowed: 0 otherwise")
+      # StartCurriculum.final: its levels go on to 2 only with a second phase
       last = (2.0 if self.curriculum_widen_to != "none" or self.curriculum_ghost_widening
               else 1.0)
       if not self.curriculum_start < self.action_std_min_until_level <= last:
@@ -487,8 +488,10 @@ class PPOConfig:
     return self.num_envs * self.horizon
 
   def action_std_min_at(self, level):
-    """The floor under the actions' std at the curriculum's `level`:
-    action_std_min, and 0 from action_std_min_until_level on (if set)."""
+    """The floor under the actions' std (pre-tanh action units) at the
+    curriculum's `level`: action_std_min, and 0 from
+    action_std_min_until_level on (if set). The first level is below it
+    (validated), so the head is built with action_std_min."""
     until = self.action_std_min_until_level
     if until and level >= until - 1e-9:  # levels are sums of 0.1 steps
       return 0.0
