@@ -79,11 +79,27 @@ with these changes, each measured in docs/learning.md (runs 2b-6b):
   the test ranges from the start instead, the fast swings are not learned
   (runs 19c, 21b: 60.2 % there). The periodic evaluation stays on the train
   ranges;
-- 40.0 M env steps (`--total-frames 40009728`, 1221 iterations), not the
-  thesis's 65.5 M: five runs went on from a 40 M checkpoint to 65.5 M and all
-  five ended below their start (runs 16a, 16c, 17b, 17d, 19b; 18b's 83.7 %
-  fell to 69.4 %), with the aim at the ring drifting off its centre;
-  `--total-frames 65536000` for the whole budget;
+- a floor of 0.1 under the actions' standard deviation until the widening
+  to the test ranges is done (`--action-std-min 0.1
+  --action-std-min-until-level 2.0`): the std is learned and fell to
+  0.023-0.028 in seed 1's stalled runs, so the exploration a wider swing
+  needs was gone when it came; with the floor the same path reached the
+  train ranges (run 27a: 94.3 % at 40 M against 28.5 %, run 22a, the same
+  run until the floor bound at 12.9 M). Held to the end it keeps the
+  training passages noisier than the deterministic ones (run 28a, seed 0:
+  89.1 %, near misses of the bonus sphere); lifted once the ranges stop
+  widening the std falls on (run 30a: 92.5 % at 40 M, 28a's run until the
+  lift);
+- the thesis's 65.5 M env steps (`--total-frames 65536000`, 2000
+  iterations): without the floor five runs went on from a 40 M checkpoint
+  to 65.5 M and all five ended below their start (runs 16a, 16c, 17b, 17d,
+  19b), with the aim at the ring drifting off its centre, and the budget
+  was 40.0 M from session 19 to 30; with the floor lifted the last 25 M
+  went to 99.9 % with nothing crashed on the train ranges and 93.3 % on the
+  test ranges (run 30b, seed 1; 27a's run to 40 M), and to 95.9 % with
+  0.2 % crashed and XXTEST % on seed 0 (run 31b; 30a's run to 40 M). A
+  curriculum that stalls early is not reached by either (run 31a, seed 0
+  with GAE's one critic pass on session 31's machine: level 0.6 at 41 M);
 - fixed observation scales (`--observation-scales fixed`): the running
   statistics of a curriculum run are those of its still-gate start, and clip
   the gate's speed later; with fixed ones every level came three times sooner;
@@ -115,9 +131,10 @@ rate loop in 6a, the gated target term in 6b, the narrowing passage in 7a,
 the patience in 8a, the ghost target in 9c, the mirror in 12b-15a (the
 default since session 15), the held sync terms in 15b-17a (since session
 17), the faster-half judging in 18b-18c (since session 18), the 40 M
-budget after 19b (since session 19), the larger batch at the full ranges
+budget after 19b (sessions 19-30), the larger batch at the full ranges
 after 20c (since session 20), the widening to the test ranges after 21d
-(since session 21); the first three are not ablated one by
+(since session 21), the lifted floor and the 65.5 M budget after 30b and
+31b (since session 31); the first three are not ablated one by
 one, and the last four were measured with the fast loop only.
 """
 
@@ -132,4 +149,5 @@ if __name__ == "__main__":
        observation_scales="fixed",
        clip_grad_separately=True, privileged_critic=True, normalize_value=True,
        actor_hidden=(128, 128), critic_hidden=(128, 128), mirror_symmetric=True,
-       full_ranges_batches=2, curriculum_widen_to="test", total_frames=40_009_728)
+       full_ranges_batches=2, curriculum_widen_to="test",
+       action_std_min=0.1, action_std_min_until_level=2.0, total_frames=65_536_000)

@@ -5,6 +5,7 @@ import os
 import re
 import subprocess
 import sys
+import warnings
 
 import numpy as np
 import pytest
@@ -418,8 +419,9 @@ def test_help_lists_every_option_with_its_doc(capsys):
 
 
 def test_sync_plus_budget_and_batch_defaults():
-  # Five runs past 40 M all ended below their 40 M checkpoint (docs/learning.md,
-  # run 19b): the improved recipe's budget is 40.0 M unless asked otherwise.
+  # With the std floor lifted at the test ranges the last 25 M of the
+  # thesis's budget paid on both seeds (docs/learning.md, runs 30b, 31b):
+  # the improved recipe's budget is 65.5 M, its floor 0.1 until level 2.0.
   result = subprocess.run(
       [sys.executable, os.path.join(RECIPES, "ppo_sync_plus.py"), "--help"],
       env=dict(os.environ, MUJOCO_GL="disable"), capture_output=True, text=True,
@@ -427,8 +429,11 @@ def test_sync_plus_budget_and_batch_defaults():
   assert result.returncode == 0, result.stderr[-2000:]
   text = " ".join(result.stdout.split())
   assert "--total-frames TOTAL_FRAMES" in text
-  assert "(default 40009728)" in text
-  assert "(default 65536000)" not in text
+  assert "(default 65536000)" in text
+  assert "(default 40009728)" not in text
+  for flag, default in (("ACTION_STD_MIN", "0.1"), ("ACTION_STD_MIN_UNTIL_LEVEL", "2.0")):
+    match = re.search(rf"--{flag.lower().replace('_', '-')} {flag} .*?\(default ([\d.]+)\)", text)
+    assert match and match.group(1) == default, (flag, text[-500:])
   # and trains on twice the batch once the curriculum is at the full ranges
   # (run 20c: 95.0 % at 39.3 M against 18b's 83.7 %)
   match = re.search(r"--full-ranges-batches FULL_RANGES_BATCHES .*?\(default (\d+)\)", text)
@@ -816,15 +821,26 @@ def test_action_std_min_until_level_lifts_the_floor_where_the_levels_reach_it(tm
   assert stds[:2] == pytest.approx([0.3, 0.3])
   assert all(0.03 < std < 0.08 for std in stds[2:]), stds
   for options, message in (
-      ({"curriculum": "none", "action_std_min": 0.1, "action_std_min_until_level": 1.0},
-       "needs curriculum='start_state' and action_std_min > 0"),
-      ({"curriculum": "start_state", "action_std_min_until_level": 1.0},
-       "needs curriculum='start_state' and action_std_min > 0"),
-      ({"curriculum": "start_state", "curriculum_start": 0.0, "action_std_min": 0.1,
-        "action_std_min_until_level": 1.5},  # no widening: the levels end at 1
-       "allowed values: 0 (never lifted) or (curriculum_start=0.0, 1]")):
+      ({"curriculum": "start_state", "curriculum_start": 0.5, "action_std_min": 0.1,
+        "action_std_min_until_level": 0.5},
+       "allowed values: 0 (never lifted) or above curriculum_start=0.5"),
+      ({"action_std_min": 0.1, "action_std_min_until_level": -1.0},
+       "allowed values: 0 (never lifted) or a curriculum level in (0, 2]")):
     with pytest.raises(ValueError, match=re.escape(message)):
       PPOConfig(**options)
+  # where the levels never reach it the floor holds throughout, said once
+  for options, message in (
+      ({"curriculum": "none", "action_std_min": 0.1, "action_std_min_until_level": 1.0},
+       "curriculum='none' has no levels"),
+      ({"curriculum": "start_state", "curriculum_start": 0.0, "action_std_min": 0.1,
+        "action_std_min_until_level": 1.5},  # no widening: the levels end at 1
+       "the curriculum's levels end at 1")):
+    with pytest.warns(UserWarning, match=re.escape(message)):
+      PPOConfig(**options)
+  # no floor: nothing to lift, nothing to say (ppo_sync_plus --action-std-min 0)
+  with warnings.catch_warnings():
+    warnings.simplefilter("error")
+    PPOConfig(curriculum="none", action_std_min=0.0, action_std_min_until_level=2.0)
   result = run_recipe("ppo_sync_plus", tmp_path, "--action-std-min-until-level", "2.5")
   assert result.returncode == 2 and "action_std_min_until_level=2.5" in result.stderr
 

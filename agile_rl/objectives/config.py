@@ -3,6 +3,7 @@ it leaves open, each with its reason."""
 
 import dataclasses
 import typing
+import warnings
 
 
 # What runs did before an option existed, where that is not the option's
@@ -145,16 +146,19 @@ class PPOConfig:
   the run follows its path without the floor until the std first reaches it.
   Deterministic evaluation does not depend on it. 0.1 on seed 1 (run 27a):
   94.3 % success on the train ranges and 82.5 % on the test ranges against
-  28.5 % and 26.0 % (run 22a, the same path until the floor bound at 12.9 M);
-  one seed, so off by default."""
+  28.5 % and 26.0 % (run 22a, the same path until the floor bound at 12.9 M).
+  Off here, as in the thesis's trainer; `ppo_sync_plus` sets 0.1 with
+  `action_std_min_until_level` 2.0 (runs 30b, 31b)."""
   action_std_min_until_level: float = 0.0
   """Beyond the thesis: lift the `action_std_min` floor once the start-state
   curriculum's level reaches this (1.0: the train ranges; 2.0: the widening
-  to `curriculum_widen_to` done); 0: the floor holds throughout. The floor
-  carries the exploration through the curriculum's levels (run 27a) but
-  keeps the training passages noisier than the deterministic ones they are
-  judged by (run 28a: near misses of the 0.1 m bonus sphere), so it can end
-  where the ranges stop widening and the std fall on from there."""
+  to `curriculum_widen_to` done); 0: the floor holds throughout, as it does
+  without a floor, without the start-state curriculum, or where the levels
+  end below it (a warning says so). The floor carries the exploration
+  through the curriculum's levels (run 27a) but keeps the training passages
+  noisier than the deterministic ones they are judged by (run 28a: near
+  misses of the 0.1 m bonus sphere), so it can end where the ranges stop
+  widening and the std fall on from there."""
 
   # --- PPO ------------------------------------------------------------------
   gamma: float = 0.99
@@ -464,21 +468,27 @@ class PPOConfig:
     if not 0 <= self.action_std_min < 1:
       raise ValueError(f"action_std_min={self.action_std_min!r}; allowed values: "
                        "[0, 1) (0: no floor)")
-    if self.action_std_min_until_level:
-      if self.curriculum != "start_state" or not self.action_std_min:
-        raise ValueError(
-            f"action_std_min_until_level={self.action_std_min_until_level!r} "
-            "needs curriculum='start_state' and action_std_min > 0 (got "
-            f"curriculum={self.curriculum!r}, action_std_min={self.action_std_min!r}); "
-            "allowed: 0 otherwise")
+    until = self.action_std_min_until_level
+    if not 0 <= until <= 2.0:
+      raise ValueError(f"action_std_min_until_level={until!r}; allowed values: "
+                       "0 (never lifted) or a curriculum level in (0, 2]")
+    if until and self.action_std_min:
       # StartCurriculum.final: its levels go on to 2 only with a second phase
-      last = (2.0 if self.curriculum_widen_to != "none" or self.curriculum_ghost_widening
+      last = (0.0 if self.curriculum != "start_state" else
+              2.0 if self.curriculum_widen_to != "none" or self.curriculum_ghost_widening
               else 1.0)
-      if not self.curriculum_start < self.action_std_min_until_level <= last:
+      if last and not self.curriculum_start < until:
         raise ValueError(
-            f"action_std_min_until_level={self.action_std_min_until_level!r}; "
-            f"allowed values: 0 (never lifted) or (curriculum_start="
-            f"{self.curriculum_start!r}, {last:g}], the curriculum's levels")
+            f"action_std_min_until_level={until!r}; allowed values: 0 (never "
+            f"lifted) or above curriculum_start={self.curriculum_start!r}")
+      if until > last:
+        # ppo_sync_plus's default (2.0) beside --curriculum-widen-to none or
+        # --curriculum none: a warning, so that one flag does not need another
+        why = (f"the curriculum's levels end at {last:g}" if last else
+               f"curriculum={self.curriculum!r} has no levels")
+        warnings.warn(f"action_std_min_until_level={until!r} is never reached ({why}): "
+                      f"the floor action_std_min={self.action_std_min!r} holds throughout",
+                      stacklevel=3)
     if not 0 < self.lr_min <= min(self.lr, LR_MAX):
       raise ValueError(f"lr_min={self.lr_min!r}; allowed values: "
                        f"(0, min(lr={self.lr!r}, {LR_MAX:g})]")
