@@ -95,11 +95,12 @@ with these changes, each measured in docs/learning.md (runs 2b-6b):
   to 65.5 M and all five ended below their start (runs 16a, 16c, 17b, 17d,
   19b), with the aim at the ring drifting off its centre, and the budget
   was 40.0 M from session 19 to 30; with the floor lifted the last 25 M
-  went to 99.9 % with nothing crashed on the train ranges and 93.3 % on the
-  test ranges (run 30b, seed 1; 27a's run to 40 M), and to 95.9 % with
-  0.2 % crashed and XXTEST % on seed 0 (run 31b; 30a's run to 40 M). A
-  curriculum that stalls early is not reached by either (run 31a, seed 0
-  with GAE's one critic pass on session 31's machine: level 0.6 at 41 M);
+  paid on both seeds: seed 1 went from 94.3 % to 99.9 % with nothing
+  crashed on the train ranges and 93.3 % on the test ranges (run 30b; 27a's
+  run to 40 M), seed 0 from 92.5 % to 95.9 % with 0.2 % crashed and 89.7 %
+  on the test ranges (run 31b; 30a's run to 40 M). A curriculum that stalls
+  in its first levels is helped by neither (run 31a, seed 0 with GAE's one
+  critic pass on session 31's machine: level 0.6 at 41 M, 9.4 %);
 - fixed observation scales (`--observation-scales fixed`): the running
   statistics of a curriculum run are those of its still-gate start, and clip
   the gate's speed later; with fixed ones every level came three times sooner;
