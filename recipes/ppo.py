@@ -33,7 +33,7 @@ from agile_rl.envs.initial_state import start_ranges
 from agile_rl.envs.termination import MAX_EPISODE_STEPS
 from agile_rl.evaluation import run_episodes, summarize
 from agile_rl.objectives.checkpoint import load_checkpoint, save_checkpoint
-from agile_rl.objectives.config import LR_MAX, VALUES_BEFORE_OPTION, PPOConfig
+from agile_rl.objectives.config import VALUES_BEFORE_OPTION, PPOConfig
 from agile_rl.objectives.curriculum import CURRICULA
 from agile_rl.objectives.kl import LastGaussian, gaussian_kl
 from agile_rl.objectives.networks import GaussianHead, make_actor_critic
@@ -168,6 +168,7 @@ def train(config, resume=None, recipe="ppo"):
   # through crashes ("terminated"). By default it reads the values that
   # write_state_values computes in one critic pass instead of two.
   one_pass = config.gae_value_passes == 1
+  per_minibatch = config.lr_adapt_every == "minibatch"
   advantage = GAE(gamma=config.gamma, lmbda=config.lmbda,
                   value_network=None if one_pass else critic, average_gae=False)
   optimizer = torch.optim.Adam(loss_module.parameters(), lr=config.lr)
@@ -335,19 +336,21 @@ def train(config, resume=None, recipe="ppo"):
                 actor_parameters + critic_parameters, config.max_grad_norm,
                 torch.linalg.vector_norm(torch.stack(norms)))
           optimizer.step()
+          if per_minibatch:  # rl-games' "legacy" schedule
+            # the next epoch measures these samples' KL from this policy
+            data["loc"][index] = current_gaussian.loc
+            data["scale"][index] = current_gaussian.scale
+            lr = config.adapted_lr(lr, kls[-1], frames)
+            for group in optimizer.param_groups:
+              group["lr"] = lr
           grad_norms["actor"].append(norms[0].item())
           grad_norms["critic"].append(norms[1].item())
           losses["objective"].append(out["loss_objective"].item())
           losses["critic"].append(out["loss_critic"].item())
       kl = float(np.mean(kls))
-      # rl-games' adaptive learning rate
       kl_target = config.kl_target_at(frames)
-      if kl_target > 0:
-        if kl > 2 * kl_target:
-          lr = lr / 1.5
-        elif kl < kl_target / 2:
-          lr = min(lr * 1.5, LR_MAX)
-        lr = max(lr, config.lr_min)  # also a floor raised on --resume
+      if not per_minibatch:  # rl-games' adaptive rate, once per update
+        lr = config.adapted_lr(lr, kl, frames)
         for group in optimizer.param_groups:
           group["lr"] = lr
       # Observation statistics change the policy, so they move after the

@@ -1,6 +1,7 @@
 """PPO recipes on their real code path: smoke runs, resume, checkpoints, learning."""
 
 import glob
+import math
 import os
 import re
 import subprocess
@@ -732,6 +733,43 @@ def test_lr_min_floors_the_adaptive_learning_rate(tmp_path):
   result = run_recipe("ppo_sync", tmp_path, "--lr-min", "0.002")
   assert result.returncode == 2
   assert "lr_min=0.002; allowed values: (0, min(lr=0.001, 0.01)]" in result.stderr
+
+
+def test_adapted_lr_is_rl_games_rule_within_its_floor_and_ceiling():
+  config = PPOConfig(kl_target=0.008, lr_min=1e-4)
+  assert config.adapted_lr(1e-3, 0.017, 0) == pytest.approx(1e-3 / 1.5)  # > 2x target
+  assert config.adapted_lr(1e-3, 0.0039, 0) == pytest.approx(1.5e-3)  # < target / 2
+  assert config.adapted_lr(1e-3, 0.008, 0) == 1e-3  # in between: kept
+  assert config.adapted_lr(1.2e-4, 1.0, 0) == 1e-4  # the floor
+  assert config.adapted_lr(9e-3, 0.0, 0) == 1e-2  # the ceiling, LR_MAX
+  assert PPOConfig(kl_target=0.0).adapted_lr(1e-3, 1.0, 0) == 1e-3  # a fixed rate
+
+
+def test_lr_adapts_after_every_minibatch_with_lr_adapt_every_minibatch(tmp_path):
+  """rl-games' "legacy" schedule: a KL target no step meets divides the rate
+  at each of an update's 10 minibatches (2 per epoch x 5 epochs), where the
+  default divides it once per update; the first minibatch of an update starts
+  at KL ~ 0 and may raise it once."""
+  result = run_recipe("ppo_sync", tmp_path, "--total-frames", "2048",
+                      "--kl-target", "1e-9", "--lr-adapt-every", "minibatch",
+                      "--logger", "csv")
+  assert result.returncode == 0, result.stderr[-3000:]
+  lrs = [lr for _, lr in logged_scalars(tmp_path, "ppo_sync_s0", "lr")]
+  assert len(lrs) == 4
+  assert any(lrs[0] == pytest.approx(1e-3 / 1.5 ** k) for k in (8, 9, 10))
+  # later updates: steps of 1.5 from the initial rate or, once it met the
+  # floor of 1e-6 (where a step moves the policy by less than the target and
+  # the rate rises again), from the floor
+  for lr in lrs[1:]:
+    steps = [math.log(lr / start) / math.log(1.5) for start in (1e-3, 1e-6)]
+    assert any(k == pytest.approx(round(k), abs=1e-6) for k in steps), lr
+  result = run_recipe("ppo_sync", tmp_path, "--lr-adapt-every", "minibatch",
+                      "--kl-estimate", "sampled")
+  assert result.returncode == 2
+  assert "lr_adapt_every='minibatch' needs kl_estimate='analytic'" in result.stderr
+  result = run_recipe("ppo_sync", tmp_path, "--lr-adapt-every", "epoch")
+  assert result.returncode == 2
+  assert "lr_adapt_every='epoch'; allowed values: 'update', 'minibatch'" in result.stderr
 
 
 def test_recipe_adapts_the_learning_rate_to_the_scheduled_kl_target(tmp_path):

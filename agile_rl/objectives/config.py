@@ -195,6 +195,18 @@ class PPOConfig:
   evaluations swung between 60 and 86 %, with 0.001 from 0.6 of the budget
   (run 16c) 75-84 %, and its final policy succeeded in 77 % against 66 %
   (docs/learning.md). 0: kl_target throughout."""
+  lr_adapt_every: str = "update"
+  """When the adaptive schedule acts: "update", once per update, from the
+  mean KL of its minibatches, each measured against the collecting policy
+  (every run before session 32); or "minibatch", rl-games' default
+  (`schedule_type` "legacy", the thesis's trainer): after every minibatch,
+  from that minibatch's KL against the policy that last trained on its
+  samples (the collecting one in the first epoch; rl-games' update_mu_sigma),
+  so that an update whose 20 steps run away is slowed within itself (a
+  rate adapted per update falls by 1.5x per update: run 31a's three updates
+  of 0.27, 5.5 and 3.3 nats at 5.4 M, after which its policy crashed in 96 %
+  of its episodes and then hovered clear of the gate for 9 M steps,
+  docs/learning.md). Needs kl_estimate="analytic"."""
   kl_estimate: str = "analytic"
   """How the adaptive schedule measures an iteration's KL: "analytic", in
   closed form from the Gaussians' means and scales (rl-games' policy_kl;
@@ -335,7 +347,7 @@ class PPOConfig:
                "rate_loop": ("control", "physics"),
                "observation_scales": ("running", "fixed"),
                "hidden_dtype": HIDDEN_DTYPES, "kl_estimate": ("analytic", "sampled"),
-               "gae_value_passes": (1, 2)}
+               "gae_value_passes": (1, 2), "lr_adapt_every": ("update", "minibatch")}
     for name, allowed in choices.items():
       if getattr(self, name) not in allowed:
         raise ValueError(f"{name}={getattr(self, name)!r}; allowed values: "
@@ -489,6 +501,10 @@ class PPOConfig:
         warnings.warn(f"action_std_min_until_level={until!r} is never reached ({why}): "
                       f"the floor action_std_min={self.action_std_min!r} holds throughout",
                       stacklevel=3)
+    if self.lr_adapt_every == "minibatch" and self.kl_estimate != "analytic":
+      raise ValueError(f"lr_adapt_every='minibatch' needs kl_estimate='analytic' "
+                       f"(got {self.kl_estimate!r}): the KL against the policy that "
+                       f"last trained on a sample is the Gaussians' closed form")
     if not 0 < self.lr_min <= min(self.lr, LR_MAX):
       raise ValueError(f"lr_min={self.lr_min!r}; allowed values: "
                        f"(0, min(lr={self.lr!r}, {LR_MAX:g})]")
@@ -516,6 +532,20 @@ class PPOConfig:
     start = self.kl_decay_start * self.total_frames
     progress = min(max((frames - start) / (self.total_frames - start), 0.0), 1.0)
     return self.kl_target * (self.kl_target_final / self.kl_target) ** progress
+
+  def adapted_lr(self, lr, kl, frames):
+    """rl-games' adaptive rule: the learning rate after a measured `kl`
+    [nats] at `frames` env steps, divided by 1.5 above twice the target,
+    multiplied by 1.5 below half of it, within [lr_min, LR_MAX]; unchanged
+    when the target is 0 (a fixed rate)."""
+    kl_target = self.kl_target_at(frames)
+    if kl_target <= 0:
+      return lr
+    if kl > 2 * kl_target:
+      lr = lr / 1.5
+    elif kl < kl_target / 2:
+      lr = min(lr * 1.5, LR_MAX)
+    return max(lr, self.lr_min)  # also a floor raised on --resume
 
   def to_dict(self):
     return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
