@@ -32,6 +32,7 @@ from agile_rl.envs.factory import load_start_state_dicts, start_state_dicts
 from agile_rl.envs.initial_state import start_ranges
 from agile_rl.envs.termination import MAX_EPISODE_STEPS
 from agile_rl.evaluation import run_episodes, summarize
+from agile_rl.objectives.bounds import bounds_loss, share_beyond
 from agile_rl.objectives.checkpoint import load_checkpoint, save_checkpoint
 from agile_rl.objectives.config import VALUES_BEFORE_OPTION, PPOConfig
 from agile_rl.objectives.curriculum import CURRICULA
@@ -307,8 +308,10 @@ def train(config, resume=None, recipe="ppo"):
       # Minibatches of what the loss reads only: indexing the whole batch
       # (57 leaves: raw keys, reward terms, episode records) took about as
       # long as the loss and its backward pass.
+      # the collecting policy's means deep in the tanh: a stall (run 33a)
+      loc_beyond_bound = share_beyond(batch["loc"], config.action_loc_bound)
       data = batch.select(*update_keys, strict=False).reshape(-1)
-      kls, sampled_kls, losses = [], [], {"objective": [], "critic": []}
+      kls, sampled_kls, losses = [], [], {"objective": [], "critic": [], "bounds": []}
       grad_norms = {"actor": [], "critic": []}  # before clipping
       for _ in range(config.epochs):
         for index in torch.randperm(data.numel()).split(config.minibatch_size * joined):
@@ -317,6 +320,10 @@ def train(config, resume=None, recipe="ppo"):
           total = out["loss_objective"] + out["loss_critic"] * value_scale
           if "loss_entropy" in out.keys():
             total = total + out["loss_entropy"]
+          if config.bounds_loss_coeff:  # the loss's pass computed this loc
+            bounds = bounds_loss(current_gaussian.loc_in_graph, config.action_loc_bound)
+            total = total + config.bounds_loss_coeff * bounds
+            losses["bounds"].append(bounds.item())
           sampled_kls.append(out["kl_approx"].item())
           if config.kl_estimate == "analytic":  # before the step, as rl-games
             kls.append(gaussian_kl(minibatch["loc"], minibatch["scale"],
@@ -375,6 +382,7 @@ def train(config, resume=None, recipe="ppo"):
           "train/kl_target": kl_target,
           "train/lr": lr, "train/loss_objective": float(np.mean(losses["objective"])),
           "train/loss_critic": float(np.mean(losses["critic"])),  # reward units²
+          "train/loc_beyond_bound": loc_beyond_bound,
           "train/grad_norm_actor": float(np.mean(grad_norms["actor"])),
           "train/grad_norm_critic": float(np.mean(grad_norms["critic"])),
           # entropy of the Gaussian before squashing [nats]: 4 log-stds + const
@@ -387,6 +395,8 @@ def train(config, resume=None, recipe="ppo"):
           "train/batches_joined": joined,  # collected batches in this update
           "train/wall_time_s": wall_time,
       }
+      if losses["bounds"]:
+        values["train/loss_bounds"] = float(np.mean(losses["bounds"]))
       for name in batch["next", "reward_terms"].keys():
         values[f"train/reward_{name}"] = batch["next", "reward_terms", name].mean().item()
       if ended.any():

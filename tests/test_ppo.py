@@ -772,6 +772,50 @@ def test_lr_adapts_after_every_minibatch_with_lr_adapt_every_minibatch(tmp_path)
   assert "lr_adapt_every='epoch'; allowed values: 'update', 'minibatch'" in result.stderr
 
 
+def test_bounds_loss_is_zero_inside_the_bound_and_pulls_a_mean_back_to_it():
+  from agile_rl.objectives.bounds import bounds_loss, share_beyond
+  loc = torch.tensor([[0.5, -2.9, 2.0, 0.0], [1.0, -1.0, 2.99, -0.1]], requires_grad=True)
+  inside = bounds_loss(loc, 3.0)
+  inside.backward()
+  assert inside.item() == 0.0 and torch.count_nonzero(loc.grad) == 0
+  assert share_beyond(loc.detach(), 3.0) == 0.0
+  loc = torch.tensor([[5.0, -4.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0]], requires_grad=True)
+  outside = bounds_loss(loc, 3.0)
+  outside.backward()
+  # (2^2 + 1^2) / 2 samples; descent moves each mean towards the bound
+  assert outside.item() == pytest.approx(2.5)
+  assert loc.grad[0, 0] > 0 > loc.grad[0, 1]
+  assert torch.count_nonzero(loc.grad[:, 2:]) == 0 and torch.count_nonzero(loc.grad[1]) == 0
+  assert share_beyond(loc.detach(), 3.0) == pytest.approx(2 / 8)
+
+
+def test_recipe_adds_the_bounds_loss_and_logs_the_means_beyond_it(tmp_path):
+  """A bound every initial mean exceeds and a heavy weight: the penalty is
+  logged and falls as the updates pull the means in; without the weight the
+  share beyond the bound is still logged."""
+  result = run_recipe("ppo_sync", tmp_path, "--total-frames", "2048",
+                      "--bounds-loss-coeff", "100", "--action-loc-bound", "1e-4",
+                      "--logger", "csv")
+  assert result.returncode == 0, result.stderr[-3000:]
+  penalties = [value for _, value in logged_scalars(tmp_path, "ppo_sync_s0", "loss_bounds")]
+  assert len(penalties) == 4 and penalties[0] > 0
+  assert penalties[-1] < 0.5 * penalties[0]
+  beyond = logged_scalars(tmp_path, "ppo_sync_s0", "loc_beyond_bound")
+  assert len(beyond) == 4 and beyond[0][1] > 0.9
+  result = run_recipe("ppo_sync", tmp_path / "off", "--total-frames", "1024",
+                      "--logger", "csv")
+  assert result.returncode == 0, result.stderr[-3000:]
+  assert len(logged_scalars(tmp_path / "off", "ppo_sync_s0", "loc_beyond_bound")) == 2
+  assert not os.path.exists(os.path.join(tmp_path, "off", "ppo_sync_s0", "scalars",
+                                         "train", "loss_bounds.csv"))
+  for flag, value, allowed in (("--bounds-loss-coeff", "-1", ">= 0"),
+                               ("--action-loc-bound", "0", "> 0")):
+    result = run_recipe("ppo_sync", tmp_path, flag, value)
+    assert result.returncode == 2
+    name = flag[2:].replace("-", "_")
+    assert f"{name}={float(value)!r}; allowed values: {allowed}" in result.stderr
+
+
 def test_recipe_adapts_the_learning_rate_to_the_scheduled_kl_target(tmp_path):
   result = run_recipe("ppo_sync", tmp_path, "--total-frames", "2048",
                       "--kl-target-final", "0.001", "--kl-decay-start", "0",

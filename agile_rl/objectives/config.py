@@ -207,6 +207,26 @@ class PPOConfig:
   of 0.27, 5.5 and 3.3 nats at 5.4 M, after which its policy crashed in 96 %
   of its episodes and then hovered clear of the gate for 9 M steps,
   docs/learning.md). Needs kl_estimate="analytic"."""
+  bounds_loss_coeff: float = 0.0
+  """Beyond the thesis's set-up as SPEC states it: the weight of rl-games'
+  bounds loss, mean over samples of sum over the 4 actions of
+  relu(|loc| - action_loc_bound)^2, on the Gaussian's mean (before the tanh
+  for "tanh_normal"), added to the PPO loss; 0: off (every run before
+  session 33). Why: a run's stall is a policy whose means sit deep in the
+  tanh's flat region (run 33a, seed 2: after an update of 6.1 nats at
+  5.3 M the median |loc| was 1.2-2.7 and its 99th percentile 4.3-8.3, the
+  actions at full command, 100 % of the evaluations crashed for 13 M steps;
+  the flying policies' 99th percentile is 0.4-2.0). There the actions'
+  gradient through the tanh vanishes and the log-probabilities recomputed
+  from the stored float32 actions are wrong by up to ~100 nats
+  (`train/kl_sampled` 0.4-137 nats at a closed-form KL of 0.005), so PPO's
+  ratio clips them; the penalty pulls the means back, and is zero (no
+  gradient, the same path) while they stay inside the bound."""
+  action_loc_bound: float = 3.0
+  """Where the bounds loss starts, in the Gaussian's units (pre-tanh for
+  "tanh_normal": tanh(3) = 0.995 of the command range; rl-games' soft bound
+  is 1.1 for its clipped Normal). `train/loc_beyond_bound` logs the share
+  of collected (sample, action) means beyond it."""
   kl_estimate: str = "analytic"
   """How the adaptive schedule measures an iteration's KL: "analytic", in
   closed form from the Gaussians' means and scales (rl-games' policy_kl;
@@ -477,6 +497,12 @@ class PPOConfig:
     for name in ("lr", "gamma", "lmbda", "clip_epsilon"):
       if not 0 < getattr(self, name) <= 1:
         raise ValueError(f"{name}={getattr(self, name)!r}; allowed values: (0, 1]")
+    if not self.bounds_loss_coeff >= 0:
+      raise ValueError(f"bounds_loss_coeff={self.bounds_loss_coeff!r}; allowed "
+                       "values: >= 0 (0: no bounds loss)")
+    if not self.action_loc_bound > 0:
+      raise ValueError(f"action_loc_bound={self.action_loc_bound!r}; allowed "
+                       "values: > 0, in the Gaussian's units (pre-tanh)")
     if not 0 <= self.action_std_min < 1:
       raise ValueError(f"action_std_min={self.action_std_min!r}; allowed values: "
                        "[0, 1) (0: no floor)")

@@ -30,7 +30,8 @@ def gaussian_kl(loc_old, scale_old, loc_new, scale_new):
 
 class LastGaussian:
   """The (loc, scale) a Gaussian head module last returned, detached:
-  (..., 4) each, in the actor's pre-tanh action units, as `gaussian_kl` reads.
+  (..., 4) each, in the actor's pre-tanh action units, as `gaussian_kl` reads;
+  ``loc_in_graph`` the same loc with its gradient, for `bounds_loss`.
 
   A forward hook on the head: after the loss's forward pass it holds the
   current policy's Gaussian for exactly that minibatch, so the closed-form KL
@@ -39,12 +40,13 @@ class LastGaussian:
   """
 
   def __init__(self, head):
-    self.loc = self.scale = None
+    self.loc = self.scale = self.loc_in_graph = None
     self._handle = head.register_forward_hook(self._keep)
 
   def _keep(self, module, inputs, output):
     loc, scale = output
     self.loc, self.scale = loc.detach(), scale.detach()
+    self.loc_in_graph = loc  # for a loss on the mean (`bounds_loss`)
 
   def remove(self):
     self._handle.remove()
