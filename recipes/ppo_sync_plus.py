@@ -101,6 +101,15 @@ with these changes, each measured in docs/learning.md (runs 2b-6b):
   on the test ranges (run 31b; 30a's run to 40 M). A curriculum that stalls
   in its first levels is helped by neither (run 31a, seed 0 with GAE's one
   critic pass on session 31's machine: level 0.6 at 41 M, 9.4 %);
+- rl-games' per-minibatch learning-rate schedule (`--lr-adapt-every
+  minibatch`, its default "legacy" schedule): the KL-adaptive rate acts
+  after every minibatch instead of once per update. With the per-update
+  rate both seeds it was paired on stalled in the first levels after an
+  update of 5.5-6.1 nats (seed 0, run 31a: 9.4 % at 41 M; seed 2, run 33a:
+  every episode crashed from 5.4 M, stopped at 18.6 M); with it seed 0
+  reached 96.1 % with 0.1 % crashed and 90.2 % on the test ranges (run
+  32a) and seed 2 85.3 % and 71.5 % (run 32b). Seed 1 (run 30b, 99.9 %
+  with the per-update rate) is still to run with it;
 - fixed observation scales (`--observation-scales fixed`): the running
   statistics of a curriculum run are those of its still-gate start, and clip
   the gate's speed later; with fixed ones every level came three times sooner;
@@ -135,7 +144,8 @@ default since session 15), the held sync terms in 15b-17a (since session
 budget after 19b (sessions 19-30), the larger batch at the full ranges
 after 20c (since session 20), the widening to the test ranges after 21d
 (since session 21), the lifted floor and the 65.5 M budget after 30b and
-31b (since session 31); the first three are not ablated one by
+31b (since session 31), the per-minibatch rate after 32a and 32b-33a
+(since session 33); the first three are not ablated one by
 one, and the last four were measured with the fast loop only.
 """
 
@@ -151,4 +161,5 @@ if __name__ == "__main__":
        clip_grad_separately=True, privileged_critic=True, normalize_value=True,
        actor_hidden=(128, 128), critic_hidden=(128, 128), mirror_symmetric=True,
        full_ranges_batches=2, curriculum_widen_to="test",
-       action_std_min=0.1, action_std_min_until_level=2.0, total_frames=65_536_000)
+       action_std_min=0.1, action_std_min_until_level=2.0, total_frames=65_536_000,
+       lr_adapt_every="minibatch")
