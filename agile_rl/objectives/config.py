@@ -206,22 +206,27 @@ class PPOConfig:
   rate adapted per update falls by 1.5x per update: run 31a's three updates
   of 0.27, 5.5 and 3.3 nats at 5.4 M, after which its policy crashed in 96 %
   of its episodes and then hovered clear of the gate for 9 M steps,
-  docs/learning.md). Needs kl_estimate="analytic"."""
+  docs/learning.md). Needs kl_estimate="analytic". `ppo_sync_plus`'s
+  default since session 33: with it seeds 0 and 2 came through the first
+  levels (runs 32a, 32b: 96.1 % and 85.3 %), with "update" both stalled
+  (31a, 33a); the faithful recipes keep "update"."""
   bounds_loss_coeff: float = 0.0
   """Beyond the thesis's set-up as SPEC states it: the weight of rl-games'
   bounds loss, mean over samples of sum over the 4 actions of
   relu(|loc| - action_loc_bound)^2, on the Gaussian's mean (before the tanh
   for "tanh_normal"), added to the PPO loss; 0: off (every run before
-  session 33). Why: a run's stall is a policy whose means sit deep in the
-  tanh's flat region (run 33a, seed 2: after an update of 6.1 nats at
-  5.3 M the median |loc| was 1.2-2.7 and its 99th percentile 4.3-8.3, the
-  actions at full command, 100 % of the evaluations crashed for 13 M steps;
-  the flying policies' 99th percentile is 0.4-2.0). There the actions'
-  gradient through the tanh vanishes and the log-probabilities recomputed
-  from the stored float32 actions are wrong by up to ~100 nats
-  (`train/kl_sampled` 0.4-137 nats at a closed-form KL of 0.005), so PPO's
-  ratio clips them; the penalty pulls the means back, and is zero (no
-  gradient, the same path) while they stay inside the bound."""
+  session 33). Why: run 33a's stall (seed 2) is a policy whose means sit
+  deep in the tanh's flat region: after an update of 6.1 nats at 5.3 M
+  every evaluation crashed for 13 M steps, with the median |loc| at
+  1.1-5.2 and its 99th percentile at 4.3-7.4 (the flying policies' 99th
+  percentile: 0.3-2.0). There the actions' gradient through the tanh
+  vanishes and a float32 action near +-1 no longer tells its pre-tanh
+  value, so PPO's ratio is computed at the wrong point (`train/kl_sampled`
+  0.4-137 nats at a closed-form KL of 0.005). The penalty pulls the means
+  back and is zero (no gradient, the same path) while they stay inside the
+  bound. Resumed in the stall with 1.0 (run 33b) it held them at the bound
+  but did not end the stall within 6 M steps; from the first update it is
+  not measured yet."""
   action_loc_bound: float = 3.0
   """Where the bounds loss starts, in the Gaussian's units (pre-tanh for
   "tanh_normal": tanh(3) = 0.995 of the command range; rl-games' soft bound
