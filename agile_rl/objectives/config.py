@@ -225,8 +225,9 @@ class PPOConfig:
   0.4-137 nats at a closed-form KL of 0.005). The penalty pulls the means
   back and is zero (no gradient, the same path) while they stay inside the
   bound. Resumed in the stall with 1.0 (run 33b) it held them at the bound
-  but did not end the stall within 6 M steps; from the first update it is
-  not measured yet."""
+  but did not end the stall within 6 M steps; from the first update on
+  seed 2 (run 35a, with the per-update rate) there was no stall: 96.1 %,
+  0.6 % crashed, 88.7 % on the test ranges at 53.6 M (one path)."""
   action_loc_bound: float = 3.0
   """Where the bounds loss starts, in the Gaussian's units (pre-tanh for
   "tanh_normal": tanh(3) = 0.995 of the command range; rl-games' soft bound
