@@ -4,10 +4,13 @@ torchrl's `ClipPPOLoss` reports ``kl_approx``, the minibatch mean of
 log pi_old(a) - log pi(a) at the collected actions. With the tanh-squashed
 Gaussian that estimate breaks where the policy saturates: an action whose
 pre-tanh value lies beyond ~9 is stored as tanh(u) = +-0.99999994 in float32,
-the recomputed log-probability inverts the rounded action instead of u, and
-a sample at equal parameters differs by up to ~150 nats. A handful of such
-samples keep the estimate above twice the target, and rl-games' rule then
-divides the rate down to its floor (run 17c, docs/learning.md).
+the recomputed log-probability inverts the rounded action instead of u. At
+equal parameters the stored and recomputed values still agree (checked on
+run 33a's policy), but once the parameters move such a sample's ratio is
+taken at the wrong point: 33a's estimate read 0.4-137 nats where the closed
+form read 0.004-0.04. A handful of such samples keep the estimate above
+twice the target, and rl-games' rule then divides the rate down to its
+floor (run 17c, docs/learning.md).
 
 rl-games (the thesis's trainer) computes the KL in closed form from the
 Gaussians' means and scales instead; tanh is a bijection, so the KL of the
