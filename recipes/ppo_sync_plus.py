@@ -108,8 +108,19 @@ with these changes, each measured in docs/learning.md (runs 2b-6b):
   update of 5.5-6.1 nats (seed 0, run 31a: 9.4 % at 41 M; seed 2, run 33a:
   every episode crashed from 5.4 M, stopped at 18.6 M); with it seed 0
   reached 96.1 % with 0.1 % crashed and 90.2 % on the test ranges (run
-  32a) and seed 2 85.3 % and 71.5 % (run 32b). Seed 1 (run 30b, 99.9 %
-  with the per-update rate) is still to run with it;
+  32a) and seed 2 85.3 % and 71.5 % (run 32b). It was the default in
+  session 33 only (`--lr-adapt-every minibatch`);
+- rl-games' bounds loss (`--bounds-loss-coeff 1.0`, `--action-loc-bound
+  3`): relu(|loc| - 3)^2 on the Gaussian's pre-tanh mean, zero inside the
+  bound. 33a's stalled policy had its means deep in the tanh's flat
+  region (99th percentile |loc| 4.3-7.4), where the sampled ratio is taken
+  at the wrong point. With it and the per-update rate neither seed stalled:
+  seed 2 96.3 % with 0.6 % crashed and 88.0 % on the test ranges (run 35a,
+  33a's path to 1.67 M), seed 0 98.1 %, 0.1 % and 88.9 % (run 36a; another
+  machine than 31a's, whose path it left at the first update, so on seed 0
+  the loss's part is not separated from the draw). Against the
+  per-minibatch rate without it (32a, 32b): +2.0 and +11.0 points on the
+  train ranges, -1.3 and +16.5 on the test ranges;
 - fixed observation scales (`--observation-scales fixed`): the running
   statistics of a curriculum run are those of its still-gate start, and clip
   the gate's speed later; with fixed ones every level came three times sooner;
@@ -145,8 +156,9 @@ budget after 19b (sessions 19-30), the larger batch at the full ranges
 after 20c (since session 20), the widening to the test ranges after 21d
 (since session 21), the lifted floor and the 65.5 M budget after 30b and
 31b (since session 31), the per-minibatch rate after 32a and 32b-33a
-(since session 33); the first three are not ablated one by
-one, and the last four were measured with the fast loop only.
+(session 33), the bounds loss with the per-update rate after 35a and 36a
+(since session 34); the first three are not ablated one by
+one, and the last five were measured with the fast loop only.
 """
 
 from ppo import main
@@ -162,4 +174,4 @@ if __name__ == "__main__":
        actor_hidden=(128, 128), critic_hidden=(128, 128), mirror_symmetric=True,
        full_ranges_batches=2, curriculum_widen_to="test",
        action_std_min=0.1, action_std_min_until_level=2.0, total_frames=65_536_000,
-       lr_adapt_every="minibatch")
+       lr_adapt_every="update", bounds_loss_coeff=1.0)

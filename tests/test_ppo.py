@@ -443,11 +443,14 @@ def test_sync_plus_budget_and_batch_defaults():
   # 21d: 73.3 % on the test ranges against 20c's 63.9 %, train 93.6 / 95.0 %)
   match = re.search(r"--curriculum-widen-to CURRICULUM_WIDEN_TO .*?\(default '(\w*)'\)", text)
   assert match and match.group(1) == "test", text[-500:]
-  # and adapts the rate after every minibatch (rl-games' schedule): the
-  # per-update one stalled on seeds 0 and 2 (runs 31a, 33a), this one did
-  # not (32a, 32b)
+  # and holds the policy's pre-tanh means inside 3 with rl-games' bounds
+  # loss, the rate adapted once per update: neither seed stalled (runs 35a,
+  # 36a: 96.3 / 98.1 %) where the per-update rate without it did (33a, 31a)
+  # and the per-minibatch one reached 85.3 / 96.1 % (32b, 32a)
   match = re.search(r"--lr-adapt-every LR_ADAPT_EVERY .*?\(default '(\w*)'\)", text)
-  assert match and match.group(1) == "minibatch", text[-500:]
+  assert match and match.group(1) == "update", text[-500:]
+  match = re.search(r"--bounds-loss-coeff BOUNDS_LOSS_COEFF .*?\(default ([\d.]+)\)", text)
+  assert match and match.group(1) == "1.0", text[-500:]
 
 
 def test_learning_beats_the_random_policy(tmp_path):
