@@ -226,8 +226,10 @@ class PPOConfig:
   back and is zero (no gradient, the same path) while they stay inside the
   bound. Resumed in the stall with 1.0 (run 33b) it held them at the bound
   but did not end the stall within 6 M steps; from the first update on
-  seed 2 (run 35a, with the per-update rate) there was no stall: 96.1 %,
-  0.6 % crashed, 88.7 % on the test ranges at 53.6 M (one path)."""
+  seed 2 (run 35a, with the per-update rate) there was no stall: 96.3 %,
+  0.6 % crashed, 88.0 % on the test ranges at 65.5 M; on seed 0 (run 36a)
+  98.1 %, 0.1 %, 88.9 %. `ppo_sync_plus` uses 1.0 since session 34; the
+  faithful recipes keep 0."""
   action_loc_bound: float = 3.0
   """Where the bounds loss starts, in the Gaussian's units (pre-tanh for
   "tanh_normal": tanh(3) = 0.995 of the command range; rl-games' soft bound
