@@ -39,6 +39,8 @@ from agile_rl.objectives.curriculum import CURRICULA
 from agile_rl.objectives.kl import LastGaussian, gaussian_kl
 from agile_rl.objectives.networks import GaussianHead, make_actor_critic
 from agile_rl.objectives.policy import DeterministicPolicy
+from agile_rl.objectives.rollback import (LevelRollback, restore_training_state,
+                                          training_state)
 from agile_rl.objectives.values import write_state_values
 from agile_rl.transforms.episode import CRASHED, NOT_PASSED, SUCCESS
 from agile_rl.transforms.rewards import GatePassage, TargetAfterPassage
@@ -139,6 +141,10 @@ def train(config, resume=None, recipe="ppo"):
       first, last = config.passage_opening, config.curriculum_passage_opening
       for passage in passages:
         passage.opening = first + curriculum.progress * (last - first)
+  # --curriculum-rollback-below: back to a level's best policy after a collapse
+  rollback = (LevelRollback(config.curriculum_rollback_below,
+                            config.curriculum_rollback_min_best)
+              if curriculum is not None and config.curriculum_rollback_below else None)
   if curriculum is not None:
     apply_curriculum()
   elif config.close_start_share:
@@ -210,6 +216,8 @@ def train(config, resume=None, recipe="ppo"):
     if curriculum is not None and "curriculum" in state:
       curriculum.load_state_dict(state["curriculum"])
       apply_curriculum()
+    if rollback is not None and "rollback" in state:
+      rollback.load_state_dict(state["rollback"])
     # The envs' start-state samplers, kept gate angles and clocks: the resumed
     # run draws the starts the interrupted one would have, and every episode
     # restarts but ends when the interrupted one would have, so the
@@ -232,7 +240,8 @@ def train(config, resume=None, recipe="ppo"):
         "best_success": best_success, "torch_rng": torch.get_rng_state(),
         "wall_time": wall_time, "evaluations": evaluations,
         "start_states": start_state_dicts(env.base_env),
-        **({"curriculum": curriculum.state_dict()} if curriculum else {})})
+        **({"curriculum": curriculum.state_dict()} if curriculum else {}),
+        **({"rollback": rollback.state_dict()} if rollback else {})})
 
   # --- logging ------------------------------------------------------------------
   if config.logger == "wandb":
@@ -426,6 +435,19 @@ def train(config, resume=None, recipe="ppo"):
           values["train/success_rate_solid_gate"] = judged_success.float().mean().item()
         if curriculum.update(judged_success.sum(), judged.sum(), batches=joined):
           apply_curriculum()
+        if rollback is not None and not curriculum.done:
+          kept = rollback.observe(
+              curriculum.level, curriculum.window_rate, curriculum.window_full,
+              lambda: training_state(actor, critic, optimizer, lr))
+          if kept is not None:
+            lr = restore_training_state(kept, actor, critic, optimizer)
+            # the episodes in flight began with the collapsed policy
+            curriculum.restart_window()
+            tqdm.tqdm.write(f"rollback {rollback.rollbacks} at {frames} frames: level "
+                            f"{curriculum.level} back to its best window "
+                            f"({rollback.best_rate:.1%})")
+          values["train/rollbacks"] = rollback.rollbacks
+          values["train/level_best_window_rate"] = max(rollback.best_rate, 0.0)
         values["train/curriculum_level"] = curriculum.level
         values["train/curriculum_gate_angle"] = curriculum.gate_angle_bound
         values["train/curriculum_gate_collides"] = float(curriculum.gate_collides)

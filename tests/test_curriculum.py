@@ -282,3 +282,100 @@ def test_ghost_target_needs_a_ghost_gate_and_the_gated_target():
   assert PPOConfig(reward="sync_through", curriculum="start_state",
                    curriculum_ghost_gate=True,
                    curriculum_ghost_target=True).curriculum_ghost_target
+
+
+def test_window_rate_is_measured_once_settled_and_with_enough_episodes():
+  curriculum = StartCurriculum("train", step=0.5, promote_at=0.9, window=2,
+                               min_episodes=100, settle=1)
+  assert curriculum.window_rate is None
+  curriculum.update(50, 60)  # at the first level nothing settles yet
+  assert curriculum.window_rate is None and not curriculum.window_full  # 60 < 100
+  curriculum.update(30, 60)
+  assert curriculum.window_rate == pytest.approx(80 / 120) and curriculum.window_full
+  curriculum.restart_window()  # a resume or a rollback
+  assert curriculum.window_rate is None
+  curriculum.update(100, 100)  # skipped: settling
+  assert curriculum.window_rate is None
+  curriculum.update(10, 100)
+  assert curriculum.window_rate == pytest.approx(0.1) and not curriculum.window_full
+
+
+def test_rollback_keeps_the_levels_best_window_and_returns_it_after_a_collapse():
+  import torch
+  from agile_rl.objectives.rollback import LevelRollback
+  rollback = LevelRollback(below=0.5, min_best=0.2)
+  weights = torch.zeros(3)
+  def state():  # live tensors, as state dicts hold them
+    return {"actor": {"w": weights}, "lr": float(weights[0])}
+  for rate in (None, 0.1, 0.4):
+    weights += 1  # an update
+    assert rollback.observe(0.3, rate, True, state) is None
+  assert rollback.best_rate == 0.4  # kept after the third update: weights 3
+  weights += 1
+  assert rollback.observe(0.3, 0.25, True, state) is None  # 0.25 >= 0.5 x 0.4
+  assert rollback.observe(0.3, 0.1, False, state) is None  # not a whole window
+  kept = rollback.observe(0.3, 0.1, True, state)
+  assert kept["lr"] == 3.0 and torch.equal(kept["actor"]["w"], torch.full((3,), 3.0))
+  assert rollback.rollbacks == 1
+  # a new level has its own best; one never at min_best does not roll back
+  assert rollback.observe(0.4, 0.15, True, state) is None
+  assert rollback.observe(0.4, 0.0, True, state) is None and rollback.rollbacks == 1
+  resumed = LevelRollback(below=0.5, min_best=0.1)
+  resumed.load_state_dict(rollback.state_dict())
+  assert resumed.observe(0.4, 0.05, True, state)["lr"] == 4.0 and resumed.rollbacks == 2
+  with pytest.raises(ValueError, match=r"below=1.0; allowed values: \(0, 1\)"):
+    LevelRollback(below=1.0, min_best=0.2)
+  with pytest.raises(ValueError, match=r"min_best=0; allowed values: \(0, 1\]"):
+    LevelRollback(below=0.5, min_best=0)
+  from agile_rl.objectives.config import PPOConfig
+  with pytest.raises(ValueError, match=r"curriculum_rollback_below=0.5 needs a curriculum"):
+    PPOConfig(curriculum_rollback_below=0.5)
+  with pytest.raises(ValueError, match=r"curriculum_rollback_below=-0.1; allowed values: \[0, 1\)"):
+    PPOConfig(curriculum="start_state", curriculum_rollback_below=-0.1)
+  with pytest.raises(ValueError, match=r"curriculum_rollback_min_best=1.5; allowed values"):
+    PPOConfig(curriculum="start_state", curriculum_rollback_min_best=1.5)
+
+
+def test_restored_training_state_is_the_kept_one_and_stays_kept():
+  """With real networks and Adam: after a rollback the parameters, the
+  moments and the rate are the kept ones, and the updates after it do not
+  change the kept state (the optimiser works on a copy)."""
+  import torch
+  from tensordict import TensorDict
+  from agile_rl.objectives.networks import OBSERVATION_SIZE, make_actor_critic
+  from agile_rl.objectives.rollback import (LevelRollback, restore_training_state,
+                                            training_state)
+  torch.manual_seed(0)
+  actor, critic, _ = make_actor_critic((16,), (16,))
+  parameters = list(actor.parameters()) + list(critic.parameters())
+  optimizer = torch.optim.Adam(parameters, lr=1e-3)
+  data = TensorDict({"observation": torch.randn(64, OBSERVATION_SIZE)}, [64])
+  def step():
+    optimizer.zero_grad()
+    out = critic(actor(data.clone()))
+    (out["state_value"].square().mean() + out["loc"].square().mean()).backward()
+    optimizer.step()
+  def first_moment(optimizer):  # Adam's exp_avg of its first trained parameter
+    state = optimizer.state_dict()["state"]
+    return state[min(state)]["exp_avg"]
+  rollback = LevelRollback(below=0.5, min_best=0.2)
+  step()
+  rollback.observe(0.3, 0.6, True, lambda: training_state(actor, critic, optimizer, 2e-3))
+  kept_actor = {k: v.clone() for k, v in actor.state_dict().items()}
+  kept_moment = first_moment(optimizer).clone()
+  for _ in range(3):
+    step()
+  def moved():
+    return [name for name, value in actor.state_dict().items()
+            if not torch.equal(value, kept_actor[name])]
+  assert moved()  # the three updates changed the actor: the restore has work
+  kept = rollback.observe(0.3, 0.1, True, lambda: training_state(actor, critic, optimizer, 5e-4))
+  for _ in range(2):  # a rollback, further updates, then a second rollback
+    lr = restore_training_state(kept, actor, critic, optimizer)
+    assert lr == 2e-3
+    for name, value in actor.state_dict().items():
+      assert torch.equal(value, kept_actor[name]), name
+    assert torch.equal(first_moment(optimizer), kept_moment)
+    step()
+    step()
+  assert moved()  # the updates after a rollback do train

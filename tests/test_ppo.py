@@ -170,6 +170,30 @@ def test_curriculum_patience_promotes_without_successes(tmp_path):
   assert logged("reward_passage") == [0.0] * 4
 
 
+def test_curriculum_rollback_is_logged_checkpointed_and_resumed(tmp_path):
+  """--curriculum-rollback-below on the recipe's path: a tiny run ends no
+  episode, so no window is measured and nothing rolls back (the rule and the
+  restore are tested in test_curriculum.py); the count is logged, the
+  rollback's state checkpointed and read back by a resume."""
+  result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "1024",
+                      "--curriculum-rollback-below", "0.5", "--logger", "csv")
+  assert result.returncode == 0, result.stderr[-3000:]
+  checkpoint = os.path.join(tmp_path, "ppo_sync_plus_s0", "checkpoint.pt")
+  state = load_checkpoint(checkpoint)
+  assert state["rollback"] == {"level": 0.0, "best_rate": -1.0, "best_state": None,
+                               "rollbacks": 0}
+  result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "2048",
+                      "--curriculum-rollback-below", "0.5", "--logger", "csv",
+                      "--resume", checkpoint)
+  assert result.returncode == 0, result.stderr[-3000:]
+  rollbacks = logged_scalars(tmp_path, "ppo_sync_plus_s0", "rollbacks")
+  assert [frames for frames, _ in rollbacks] == [512, 1024, 1536, 2048]
+  assert {count for _, count in rollbacks} == {0.0}
+  result = run_recipe("ppo_sync", tmp_path, "--curriculum-rollback-below", "0.5")
+  assert result.returncode == 2
+  assert "curriculum_rollback_below=0.5 needs a curriculum" in result.stderr
+
+
 def test_first_minibatch_kl_is_zero(sync_run):
   kls = [kl for _, kl in logged_scalars(sync_run, "ppo_sync_s0", "kl_first_minibatch")]
   assert len(kls) >= 4 and max(abs(k) for k in kls) < 1e-5

@@ -341,6 +341,19 @@ class PPOConfig:
   (rounded up to whole collected batches, joined ones counted one by one
   since session 23; 0: never), so that a plateau below the promotion rate
   does not hold a run at one level to the end of its budget."""
+  curriculum_rollback_below: float = 0.0
+  """Beyond the thesis: when a whole judging window (10 updates) of a level
+  succeeds at less than this fraction of the level's best window, the
+  networks, optimiser and learning rate go back to their state at that best
+  (`agile_rl.objectives.rollback`), and the level is practised again from
+  there; in [0, 1), 0: never. For a level whose training collapses (run
+  36b, seed 1: 38 % of level 0.3's judged episodes succeeded at 4.8 M, then
+  90-100 % crashed at 5.5-5.9 M, and 0-5 % succeeded for the rest of the
+  level's patience). The patience keeps counting through rollbacks."""
+  curriculum_rollback_min_best: float = 0.2
+  """The level's best window success rate from which a rollback can
+  trigger, in (0, 1]: below it the level was never passed at a rate worth
+  going back to."""
   eval_every: int = 50
   """Iterations between deterministic evaluations (0: never)."""
   eval_episodes: int = 256
@@ -457,6 +470,15 @@ class PPOConfig:
       raise ValueError(f"curriculum_patience_frames="
                        f"{self.curriculum_patience_frames!r}; allowed values: "
                        f">= 0 (0: never)")
+    if not 0 <= self.curriculum_rollback_below < 1:
+      raise ValueError(f"curriculum_rollback_below={self.curriculum_rollback_below!r}; "
+                       "allowed values: [0, 1) (0: never)")
+    if not 0 < self.curriculum_rollback_min_best <= 1:
+      raise ValueError(f"curriculum_rollback_min_best="
+                       f"{self.curriculum_rollback_min_best!r}; allowed values: (0, 1]")
+    if self.curriculum_rollback_below and self.curriculum == "none":
+      raise ValueError(f"curriculum_rollback_below={self.curriculum_rollback_below!r} "
+                       "needs a curriculum; allowed: 0 with curriculum='none'")
     if self.curriculum != "none" and self.num_workers != 1:
       raise ValueError(f"curriculum={self.curriculum!r} needs num_workers=1 "
                        f"(got {self.num_workers})")

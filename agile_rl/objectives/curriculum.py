@@ -79,6 +79,20 @@ class _SuccessCurriculum:
     """Whether the drone collides with the gate in every simulation."""
     return self.gate_solid_fraction == 1.0
 
+  @property
+  def window_rate(self):
+    """Success rate of the judging window's episodes; None while settling
+    or under `min_episodes` of them."""
+    total = sum(self._episodes)
+    if self._settling > 0 or total < self.min_episodes:
+      return None
+    return sum(self._successes) / total
+
+  @property
+  def window_full(self):
+    """Whether the judging window spans its `window` updates."""
+    return len(self._episodes) == self.window
+
   def judges(self, start_gate_angle):
     """Which ended episodes judge the level, from their gate start angles
     theta0 [rad] (any shape): |theta0| >= judge_from x the level's bound.
@@ -122,7 +136,9 @@ class _SuccessCurriculum:
   def restart_window(self):
     """Forgets the window's episodes and skips the next `settle` batches:
     a resumed run's first episodes are cut short by the interrupted run's
-    clocks (`BatchedGateEnv.load_start_state_dict`) and do not judge."""
+    clocks (`BatchedGateEnv.load_start_state_dict`), and after a rollback
+    (`LevelRollback`) the episodes in flight began with the policy left
+    behind; neither judges."""
     self._successes, self._episodes = [], []
     self._settling = self.settle
 
