@@ -146,6 +146,14 @@ with these changes, each measured in docs/learning.md (runs 2b-6b):
   run 15a, against 8a's 43.4 % without the ghost target); ~1.3x the wall
   time (76.5 min for the budget, run 15a).
 
+Not yet a default: a rollback to a curriculum level's best policy when its
+training collapses (`--curriculum-rollback-below 0.5`,
+agile_rl/objectives/rollback.py): seed 1's run 36b, whose level 0.3
+collapsed at 5.5-5.9 M and whose every later level held the patience
+(41.9 %), reached 99.8 % with nothing crashed and 91.3 % on the test ranges
+with it at 53.5 M (run 37a, the same float path until it fired, once, at
+6.06 M); one seed so far.
+
 `GatePassage`, the separate clipping and the privileged critic came in one
 run (3c), fixed scales in the next (3d), value normalisation in 4b, the fast
 rate loop in 6a, the gated target term in 6b, the narrowing passage in 7a,
