@@ -348,8 +348,10 @@ class PPOConfig:
   (`agile_rl.objectives.rollback`), and the level is practised again from
   there; in [0, 1), 0: never. For a level whose training collapses (run
   36b, seed 1: 38 % of level 0.3's judged episodes succeeded at 4.8 M, then
-  90-100 % crashed at 5.5-5.9 M, and 0-5 % succeeded for the rest of the
-  level's patience). The patience keeps counting through rollbacks."""
+  88-100 % crashed at 5.77-5.93 M, and its windows averaged 4 % success
+  for the rest of the level's patience). The patience keeps counting
+  through rollbacks; run 37a (36b with 0.5): one rollback, at 6.06 M, and
+  99.78 % success at 53.5 M (docs/learning.md)."""
   curriculum_rollback_min_best: float = 0.2
   """The level's best window success rate from which a rollback can
   trigger, in (0, 1]: below it the level was never passed at a rate worth

@@ -2,9 +2,9 @@
 
 Beyond the thesis (it has no curriculum). Run 36b (seed 1, docs/learning.md)
 passed level 0.3's swings in 38 % of its judged training episodes by 4.8 M
-steps; at 5.5-5.9 M its episodes crashed in 90-100 % of cases, and the policy
-that recovered succeeded in 0-5 % for the rest of the level's 8 M patience
-and every level after it held the patience too. `LevelRollback` keeps a
+steps; at 5.77-5.93 M 88-100 % of its ended episodes crashed, and the policy
+that recovered averaged 4 % (judging windows) for the rest of the level's
+8 M patience, and every level after it held the patience too. `LevelRollback` keeps a
 copy of the training state (networks, optimiser, learning rate) taken when
 the level's judging window was at its best, and hands it back when a whole
 window falls below a fraction of that best: the level is practised again
