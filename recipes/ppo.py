@@ -76,6 +76,27 @@ def parse_args(recipe, argv=None, **defaults):
   return config, resume
 
 
+def make_curriculum(config):
+  """The start-state curriculum of `config.curriculum`, or None for "none"
+  (also used by recipes/replay_rollback.py to replay a run's windows)."""
+  if config.curriculum == "none":
+    return None
+  options = ({"ghost_gate": config.curriculum_ghost_gate,
+              "ghost_widening": config.curriculum_ghost_widening,
+              "widen_to": (None if config.curriculum_widen_to == "none"
+                           else config.curriculum_widen_to)}
+             if config.curriculum == "start_state" else {})
+  return CURRICULA[config.curriculum](
+      config.ranges, start=config.curriculum_start, step=config.curriculum_step,
+      promote_at=config.curriculum_promote_at,
+      demote_at=config.curriculum_demote_at,
+      patience=int(-(-config.curriculum_patience_frames // config.frames_per_batch)),
+      judge_from=config.curriculum_judge_from,
+      # the episodes that end in the first 700 steps after a promotion
+      # began at the previous level: not counted
+      settle=-(-MAX_EPISODE_STEPS // config.horizon), **options)
+
+
 def train(config, resume=None, recipe="ppo"):
   """Trains PPO with `config`; returns the run's folder."""
   # ppo_sync.py -> ppo_sync_s0; recipes/ppo.py itself names the reward.
@@ -102,22 +123,7 @@ def train(config, resume=None, recipe="ppo"):
                  staggered_start=config.staggered_start,
                  hide_gate_after_passage=config.hide_gate_after_passage)
   # Beyond the thesis: widen the start ranges as the policy succeeds.
-  curriculum = None
-  if config.curriculum != "none":
-    options = ({"ghost_gate": config.curriculum_ghost_gate,
-                "ghost_widening": config.curriculum_ghost_widening,
-                "widen_to": (None if config.curriculum_widen_to == "none"
-                             else config.curriculum_widen_to)}
-               if config.curriculum == "start_state" else {})
-    curriculum = CURRICULA[config.curriculum](
-        config.ranges, start=config.curriculum_start, step=config.curriculum_step,
-        promote_at=config.curriculum_promote_at,
-        demote_at=config.curriculum_demote_at,
-        patience=int(-(-config.curriculum_patience_frames // config.frames_per_batch)),
-        judge_from=config.curriculum_judge_from,
-        # the episodes that end in the first 700 steps after a promotion
-        # began at the previous level: not counted
-        settle=-(-MAX_EPISODE_STEPS // config.horizon), **options)
+  curriculum = make_curriculum(config)
   passages = find_transforms(env, GatePassage)
   gated_targets = find_transforms(env, TargetAfterPassage)
   def training_ranges(ranges):

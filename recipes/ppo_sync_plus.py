@@ -152,7 +152,9 @@ agile_rl/objectives/rollback.py): seed 1's run 36b, whose level 0.3
 collapsed at 5.5-5.9 M and whose every later level held the patience
 (41.9 %), reached 99.8 % with nothing crashed and 91.3 % on the test ranges
 with it at 53.5 M (run 37a, the same float path until it fired, once, at
-6.06 M); one seed so far.
+6.06 M; 96.6 % / 90.4 % test at the budget's end); one seed so far.
+Replayed on the other runs' logs (recipes/replay_rollback.py) it would not
+have fired on seed 0 (36a) and would have on seed 2 (35a, 15.2 M).
 
 `GatePassage`, the separate clipping and the privileged critic came in one
 run (3c), fixed scales in the next (3d), value normalisation in 4b, the fast
@@ -171,15 +173,19 @@ one, and the last five were measured with the fast loop only.
 
 from ppo import main
 
+# The recipe's settings (its flags' defaults); recipes/replay_rollback.py reads them.
+DEFAULTS = dict(
+    reward="sync_through_held", rate_d_gains=(0.0, 0.0, 0.0),
+    curriculum="start_state", curriculum_passage_opening=0.1,
+    curriculum_start=0.0, curriculum_step=0.1, curriculum_promote_at=0.4,
+    curriculum_patience_frames=8_000_000, curriculum_judge_from=0.5,
+    curriculum_ghost_gate=True, curriculum_ghost_target=True,
+    observation_scales="fixed",
+    clip_grad_separately=True, privileged_critic=True, normalize_value=True,
+    actor_hidden=(128, 128), critic_hidden=(128, 128), mirror_symmetric=True,
+    full_ranges_batches=2, curriculum_widen_to="test",
+    action_std_min=0.1, action_std_min_until_level=2.0, total_frames=65_536_000,
+    lr_adapt_every="update", bounds_loss_coeff=1.0)
+
 if __name__ == "__main__":
-  main("ppo_sync_plus", reward="sync_through_held", rate_d_gains=(0.0, 0.0, 0.0),
-       curriculum="start_state", curriculum_passage_opening=0.1,
-       curriculum_start=0.0, curriculum_step=0.1, curriculum_promote_at=0.4,
-       curriculum_patience_frames=8_000_000, curriculum_judge_from=0.5,
-       curriculum_ghost_gate=True, curriculum_ghost_target=True,
-       observation_scales="fixed",
-       clip_grad_separately=True, privileged_critic=True, normalize_value=True,
-       actor_hidden=(128, 128), critic_hidden=(128, 128), mirror_symmetric=True,
-       full_ranges_batches=2, curriculum_widen_to="test",
-       action_std_min=0.1, action_std_min_until_level=2.0, total_frames=65_536_000,
-       lr_adapt_every="update", bounds_loss_coeff=1.0)
+  main("ppo_sync_plus", **DEFAULTS)

@@ -1,6 +1,7 @@
 """PPO recipes on their real code path: smoke runs, resume, checkpoints, learning."""
 
 import glob
+import json
 import math
 import os
 import re
@@ -1017,3 +1018,46 @@ def test_a_run_with_the_gate_hidden_after_passage_records_it_for_its_policy(tmp_
   assert load_policy(checkpoint).controller_options["hide_gate_after_passage"] is True
   plain = os.path.join(ROOT, "policies", "sync_plus_std_floor.pt")
   assert "hide_gate_after_passage" not in controller_options(plain)
+
+
+def replay_rollback(*args):
+  result = subprocess.run([sys.executable, os.path.join(RECIPES, "replay_rollback.py"),
+                           *args], capture_output=True, text=True, timeout=300)
+  return result
+
+
+def test_replayed_windows_of_36b_give_37as_rollback_frame():
+  """The replay runs 36b's logged windows (seed 1, no rollback) through the
+  recipe's own curriculum and rule: its first rollback falls on the frame at
+  which 37a (the same run with the rule, the same floats until then) rolled
+  back, and a run the rule never touched (36a) reports how far it stayed."""
+  curves = os.path.join(ROOT, "results", "curves")
+  result = replay_rollback("--curves", os.path.join(curves, "bounds_s1"), "--",
+                           "--curriculum-rollback-below", "0.5")
+  assert result.returncode == 0, result.stderr[-3000:]
+  replayed = json.loads(result.stdout)
+  fired = [frames for frames, count in logged_scalars(curves, "rollback_s1", "rollbacks")
+           if count > 0]
+  assert replayed["first_rollback_at_frames"] == fired[0] == 6062080
+  assert replayed["level"] == 0.3
+  result = replay_rollback("--curves", os.path.join(curves, "bounds_s0"), "--",
+                           "--curriculum-rollback-below", "0.5")
+  replayed = json.loads(result.stdout)
+  assert replayed["first_rollback_at_frames"] is None
+  assert replayed["replayed_to_frames"] == 65536000
+  assert 0.5 <= replayed["lowest_window_to_best_ratio"]["ratio"] < 1
+
+
+def test_replay_names_wrong_flags_and_missing_logs(tmp_path):
+  curves = os.path.join(ROOT, "results", "curves")
+  result = replay_rollback("--curves", os.path.join(curves, "bounds_s1"))
+  assert result.returncode != 0 and "--curriculum-rollback-below" in result.stderr
+  result = replay_rollback("--curves", str(tmp_path), "--",
+                           "--curriculum-rollback-below", "0.5")
+  assert result.returncode != 0 and "--curves" in result.stderr
+  # a run with other curriculum settings: the replayed levels leave the logged ones
+  result = replay_rollback("--curves", os.path.join(curves, "bounds_s1"), "--",
+                           "--curriculum-rollback-below", "0.5",
+                           "--curriculum-promote-at", "0.9")
+  assert result.returncode == 0, result.stderr[-3000:]
+  assert "mismatch_at_frames" in json.loads(result.stdout)
