@@ -14,7 +14,8 @@ settings and the flags after `--`, checks that the replayed levels match
 the logged ones, and prints the first rollback (after it the run would have
 gone its own way, so the log says nothing more) or, if none, the lowest
 ratio of a full window's rate to its level's best: how far the run was
-from one.
+from one. A resume restarts the judging window, which the log does not
+record: past a resume the replay is close, not exact.
 """
 
 import argparse
