@@ -1,0 +1,67 @@
+"""How policies do at one curriculum level: deterministic outcomes at the level's start ranges.
+
+    python recipes/level_outcomes.py --level 0.4 --gate-angle 18 36 --checkpoints runs/<run>/checkpoints/*.pt
+
+The training's judged success rate mixes the stochastic policy of up to an
+episode's length back; this runs each checkpoint's deterministic policy from
+the start ranges of `ppo_sync_plus`'s curriculum at `--level` (drone ranges
+of the level, gate start angle θ0 uniform in [LOW, HIGH] degrees, e.g. the
+level's faster half, which judges it) and prints success, crashed, not
+passed, the crash causes and the median closest approach to the gate and
+final distance to the target [m] (docs/learning.md, run 38c).
+"""
+
+import argparse
+import dataclasses
+
+import numpy as np
+
+from agile_rl import load_policy
+from agile_rl.envs.termination import CRASH_CAUSES
+from agile_rl.evaluation import run_episodes
+from agile_rl.objectives.curriculum import StartCurriculum
+from agile_rl.transforms.episode import CRASHED, NOT_PASSED, SUCCESS
+
+
+def main(argv=None):
+  parser = argparse.ArgumentParser(prog="python recipes/level_outcomes.py",
+                                   description=__doc__.splitlines()[0])
+  parser.add_argument("--level", type=float, required=True,
+                      help="curriculum level, 0 to 2 (ppo_sync_plus: 1 is the train "
+                           "ranges, 2 the test ranges)")
+  parser.add_argument("--gate-angle", type=float, nargs=2, required=True,
+                      metavar=("LOW", "HIGH"), help="θ0 range [deg], 0 <= LOW <= HIGH <= 90")
+  parser.add_argument("--checkpoints", nargs="+", required=True, metavar="PATH",
+                      help="policy files or training checkpoints")
+  parser.add_argument("--episodes", type=int, default=1024)
+  parser.add_argument("--seed", type=int, default=0)
+  args = parser.parse_args(argv)
+  low, high = args.gate_angle
+  if not 0 <= low <= high <= 90:
+    parser.error(f"--gate-angle {low:g} {high:g}; allowed: 0 <= LOW <= HIGH <= 90")
+  if args.episodes < 1:
+    parser.error(f"--episodes {args.episodes}; allowed values: >= 1")
+  try:  # the curriculum of ppo_sync_plus (start_state, widening to the test ranges)
+    level = StartCurriculum("train", start=args.level, step=0.1, ghost_gate=True,
+                            widen_to="test")
+  except ValueError as error:
+    parser.error(f"--level {args.level:g}: {error}")
+  ranges = dataclasses.replace(level.ranges, gate_angle=tuple(np.radians([low, high])))
+  print(f"level {args.level:g}, θ0 in [{low:g}, {high:g}]°, {args.episodes} episodes")
+  print("| checkpoint | success | crashed | not passed | crash causes "
+        "| closest to gate [m] | final distance [m] |")
+  print("| --- | ---: | ---: | ---: | --- | ---: | ---: |")
+  for path in args.checkpoints:
+    episodes = run_episodes(load_policy(path), args.episodes, ranges=ranges,
+                            seed=args.seed, num_envs=min(args.episodes, 1024))["episodes"]
+    outcome, cause = episodes["outcome"], episodes["crash_cause"]
+    causes = ", ".join(f"{name} {int((cause == code).sum())}"
+                       for code, name in CRASH_CAUSES.items() if code and (cause == code).any())
+    print(f"| {path} | {np.mean(outcome == SUCCESS):.1%} | {np.mean(outcome == CRASHED):.1%} "
+          f"| {np.mean(outcome == NOT_PASSED):.1%} | {causes or '–'} "
+          f"| {np.median(episodes['closest_gate_distance']):.2f} "
+          f"| {np.median(episodes['final_distance']):.2f} |")
+
+
+if __name__ == "__main__":
+  main()
