@@ -154,7 +154,10 @@ collapsed at 5.5-5.9 M and whose every later level held the patience
 with it at 53.5 M (run 37a, the same float path until it fired, once, at
 6.06 M; 96.6 % / 90.4 % test at the budget's end); one seed so far.
 Replayed on the other runs' logs (recipes/replay_rollback.py) it would not
-have fired on seed 0 (36a) and would have on seed 2 (35a, 15.2 M).
+have fired on seed 0 (36a) and would have on seed 2 (35a, 15.2 M); on a
+new draw of seed 2 (run 38b, with --curriculum-rollback-min-best 0.15) it
+went back six times at level 0.4 and each kept policy fell again (91.0 % /
+79.4 % test): the kept best window's policy was already falling (run 38c).
 
 `GatePassage`, the separate clipping and the privileged critic came in one
 run (3c), fixed scales in the next (3d), value normalisation in 4b, the fast
