@@ -19,8 +19,9 @@ import numpy as np
 from agile_rl import load_policy
 from agile_rl.envs.termination import CRASH_CAUSES
 from agile_rl.evaluation import run_episodes
-from agile_rl.objectives.curriculum import StartCurriculum
 from agile_rl.transforms.episode import CRASHED, NOT_PASSED, SUCCESS
+from ppo import make_curriculum, parse_args
+from ppo_sync_plus import DEFAULTS
 
 
 def main(argv=None):
@@ -39,13 +40,14 @@ def main(argv=None):
   low, high = args.gate_angle
   if not 0 <= low <= high <= 90:
     parser.error(f"--gate-angle {low:g} {high:g}; allowed: 0 <= LOW <= HIGH <= 90")
+  if not 0 <= args.level <= 2:
+    parser.error(f"--level {args.level:g}; allowed values: [0, 2]")
   if args.episodes < 1:
     parser.error(f"--episodes {args.episodes}; allowed values: >= 1")
-  try:  # the curriculum of ppo_sync_plus (start_state, widening to the test ranges)
-    level = StartCurriculum("train", start=args.level, step=0.1, ghost_gate=True,
-                            widen_to="test")
-  except ValueError as error:
-    parser.error(f"--level {args.level:g}: {error}")
+  # ppo_sync_plus's own curriculum, started at --level
+  config, _ = parse_args("level_outcomes", argv=["--curriculum-start", str(args.level)],
+                         **DEFAULTS)
+  level = make_curriculum(config)
   ranges = dataclasses.replace(level.ranges, gate_angle=tuple(np.radians([low, high])))
   print(f"level {args.level:g}, θ0 in [{low:g}, {high:g}]°, {args.episodes} episodes")
   print("| checkpoint | success | crashed | not passed | crash causes "
