@@ -149,7 +149,8 @@ def train(config, resume=None, recipe="ppo"):
         passage.opening = first + curriculum.progress * (last - first)
   # --curriculum-rollback-below: back to a level's best policy after a collapse
   rollback = (LevelRollback(config.curriculum_rollback_below,
-                            config.curriculum_rollback_min_best)
+                            config.curriculum_rollback_min_best,
+                            keep=config.curriculum_rollback_to)
               if curriculum is not None and config.curriculum_rollback_below else None)
   if curriculum is not None:
     apply_curriculum()
@@ -450,8 +451,9 @@ def train(config, resume=None, recipe="ppo"):
             # the episodes in flight began with the collapsed policy
             curriculum.restart_window()
             tqdm.tqdm.write(f"rollback {rollback.rollbacks} at {frames} frames: level "
-                            f"{curriculum.level} back to its best window "
-                            f"({rollback.best_rate:.1%})")
+                            f"{curriculum.level} back to its "
+                            + ("promotion" if rollback.keep == "promotion" else "best window")
+                            + f" (best window {rollback.best_rate:.1%})")
           values["train/rollbacks"] = rollback.rollbacks
           values["train/level_best_window_rate"] = max(rollback.best_rate, 0.0)
         values["train/curriculum_level"] = curriculum.level

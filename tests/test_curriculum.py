@@ -336,6 +336,37 @@ def test_rollback_keeps_the_levels_best_window_and_returns_it_after_a_collapse()
     PPOConfig(curriculum="start_state", curriculum_rollback_min_best=1.5)
 
 
+def test_rollback_to_the_promotion_keeps_the_levels_first_state():
+  """keep="promotion": the state kept is the one of the level's first
+  update, whatever the windows after it; the trigger is the same."""
+  import torch
+  from agile_rl.objectives.rollback import LevelRollback
+  rollback = LevelRollback(below=0.5, min_best=0.2, keep="promotion")
+  weights = torch.zeros(3)
+  def state():
+    return {"actor": {"w": weights}, "lr": float(weights[0])}
+  for rate in (None, 0.1, 0.4, 0.3):  # promoted at the first: weights 1
+    weights += 1
+    assert rollback.observe(0.3, rate, True, state) is None
+  assert rollback.best_rate == 0.4
+  weights += 1
+  kept = rollback.observe(0.3, 0.1, True, state)  # 0.1 < 0.5 x 0.4
+  assert kept["lr"] == 1.0 and torch.equal(kept["actor"]["w"], torch.ones(3))
+  weights += 1  # the next level's first update (settling: no rate): weights 6
+  assert rollback.observe(0.4, None, True, state) is None and rollback.best_rate == -1.0
+  weights += 1
+  assert rollback.observe(0.4, 0.3, True, state) is None
+  weights += 1
+  assert rollback.observe(0.4, 0.1, True, state)["lr"] == 6.0
+  assert rollback.rollbacks == 2
+  with pytest.raises(ValueError, match=r"keep='last'; allowed values: best, promotion"):
+    LevelRollback(below=0.5, min_best=0.2, keep="last")
+  from agile_rl.objectives.config import PPOConfig
+  with pytest.raises(ValueError, match=r"curriculum_rollback_to='last'; allowed values: "
+                                       r"best, promotion"):
+    PPOConfig(curriculum="start_state", curriculum_rollback_to="last")
+
+
 def test_restored_training_state_is_the_kept_one_and_stays_kept():
   """With real networks and Adam: after a rollback the parameters, the
   moments and the rate are the kept ones, and the updates after it do not

@@ -1061,3 +1061,29 @@ def test_replay_names_wrong_flags_and_missing_logs(tmp_path):
                            "--curriculum-promote-at", "0.9")
   assert result.returncode == 0, result.stderr[-3000:]
   assert "mismatch_at_frames" in json.loads(result.stdout)
+
+
+def level_outcomes(*args):
+  return subprocess.run([sys.executable, os.path.join(RECIPES, "level_outcomes.py"), *args],
+                        capture_output=True, text=True, timeout=300,
+                        env={**os.environ, "MUJOCO_GL": "disable"})
+
+
+def test_level_outcomes_of_a_trained_policy_at_the_still_gate():
+  """recipes/level_outcomes.py on a committed policy (99.78 % on the train
+  ranges): at level 0 with the gate hanging still it flies through, the
+  row's shares add up to 100 %, and out-of-range levels and angles are
+  refused before any episode runs."""
+  policy = os.path.join(ROOT, "policies", "sync_plus_rollback_s1.pt")
+  result = level_outcomes("--level", "0", "--gate-angle", "0", "0", "--episodes", "16",
+                          "--checkpoints", policy)
+  assert result.returncode == 0, result.stderr[-3000:]
+  row = next(line for line in result.stdout.splitlines() if line.startswith(f"| {policy}"))
+  success, crashed, not_passed = (float(cell.strip().rstrip("%"))
+                                  for cell in row.split("|")[2:5])
+  assert success + crashed + not_passed == pytest.approx(100.0, abs=0.2)
+  assert success >= 90.0
+  result = level_outcomes("--level", "3", "--gate-angle", "0", "10", "--checkpoints", policy)
+  assert result.returncode != 0 and "--level 3; allowed values: [0, 2]" in result.stderr
+  result = level_outcomes("--level", "0.4", "--gate-angle", "36", "18", "--checkpoints", policy)
+  assert result.returncode != 0 and "--gate-angle 36 18; allowed" in result.stderr

@@ -356,6 +356,11 @@ class PPOConfig:
   """The level's best window success rate from which a rollback can
   trigger, in (0, 1]: below it the level was never passed at a rate worth
   going back to."""
+  curriculum_rollback_to: str = "best"
+  """What a rollback restores: "best", the state when the level's best
+  window was counted, or "promotion", the state at the level's promotion
+  (after the update that promoted it; run 38c: the best window's state was
+  already falling; run 39b)."""
   eval_every: int = 50
   """Iterations between deterministic evaluations (0: never)."""
   eval_episodes: int = 256
@@ -478,6 +483,9 @@ class PPOConfig:
     if not 0 < self.curriculum_rollback_min_best <= 1:
       raise ValueError(f"curriculum_rollback_min_best="
                        f"{self.curriculum_rollback_min_best!r}; allowed values: (0, 1]")
+    if self.curriculum_rollback_to not in ("best", "promotion"):
+      raise ValueError(f"curriculum_rollback_to={self.curriculum_rollback_to!r}; "
+                       "allowed values: best, promotion")
     if self.curriculum_rollback_below and self.curriculum == "none":
       raise ValueError(f"curriculum_rollback_below={self.curriculum_rollback_below!r} "
                        "needs a curriculum; allowed: 0 with curriculum='none'")

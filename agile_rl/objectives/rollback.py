@@ -11,6 +11,13 @@ window falls below a fraction of that best: the level is practised again
 from the policy that did best at it, on fresh samples, instead of from the
 collapsed one. The level's patience keeps counting, so a level that
 collapses again and again still promotes when it runs out.
+
+With `keep="promotion"` the kept state is the one at the level's
+promotion instead (run 39b, docs/learning.md): the best window's episodes
+began up to an episode earlier, under the stochastic policy, so the state
+taken when they are counted can already be falling (run 38c: 28.9 % of
+level 0.4's faster swings passed deterministically at the promotion, 3.7 %
+at the kept best window).
 """
 
 import copy
@@ -24,14 +31,21 @@ class LevelRollback:
   min_best: the best rate at the level from which a rollback can trigger
     (a level never passed at a rate worth going back to has nothing to
     restore), in (0, 1].
+  keep: which state a rollback restores: "best", the state when the
+    level's best window was counted, or "promotion", the state after the
+    update that promoted the level.
   """
 
-  def __init__(self, below, min_best):
+  KEEP = ("best", "promotion")
+
+  def __init__(self, below, min_best, keep="best"):
     if not 0 < below < 1:
       raise ValueError(f"below={below!r}; allowed values: (0, 1)")
     if not 0 < min_best <= 1:
       raise ValueError(f"min_best={min_best!r}; allowed values: (0, 1]")
-    self.below, self.min_best = float(below), float(min_best)
+    if keep not in self.KEEP:
+      raise ValueError(f"keep={keep!r}; allowed values: {', '.join(self.KEEP)}")
+    self.below, self.min_best, self.keep = float(below), float(min_best), keep
     self.level = None
     self.best_rate = -1.0
     self.best_state = None
@@ -49,11 +63,14 @@ class LevelRollback:
     """
     if level != self.level:  # a new level has its own best
       self.level, self.best_rate, self.best_state = level, -1.0, None
+      if self.keep == "promotion":
+        self.best_state = copy.deepcopy(training_state())
     if rate is None:
       return None
     if rate > self.best_rate:
       self.best_rate = float(rate)
-      self.best_state = copy.deepcopy(training_state())
+      if self.keep == "best":
+        self.best_state = copy.deepcopy(training_state())
       return None
     if (full_window and self.best_rate >= self.min_best
         and rate < self.below * self.best_rate):
