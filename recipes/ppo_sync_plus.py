@@ -158,6 +158,9 @@ have fired on seed 0 (36a) and would have on seed 2 (35a, 15.2 M); on a
 new draw of seed 2 (run 38b, with --curriculum-rollback-min-best 0.15) it
 went back six times at level 0.4 and each kept policy fell again (91.0 % /
 79.4 % test): the kept best window's policy was already falling (run 38c).
+Going back to the level's promotion instead (`--curriculum-rollback-to
+promotion`, run 39b) held level 0.4 but passed the later levels slowly (8 %
+at 24.6 M against 38b's 70 %; stopped at 26.2 M).
 
 `GatePassage`, the separate clipping and the privileged critic came in one
 run (3c), fixed scales in the next (3d), value normalisation in 4b, the fast
