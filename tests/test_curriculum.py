@@ -337,8 +337,9 @@ def test_rollback_keeps_the_levels_best_window_and_returns_it_after_a_collapse()
 
 
 def test_rollback_to_the_promotion_keeps_the_levels_first_state():
-  """keep="promotion": the state kept is the one of the level's first
-  update, whatever the windows after it; the trigger is the same."""
+  """keep="promotion": the state kept is the one at the level's first
+  observed update (right after its promotion), whatever the windows after
+  it; the trigger is the same as keep="best"'s."""
   import torch
   from agile_rl.objectives.rollback import LevelRollback
   rollback = LevelRollback(below=0.5, min_best=0.2, keep="promotion")
