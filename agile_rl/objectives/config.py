@@ -5,6 +5,8 @@ import dataclasses
 import typing
 import warnings
 
+from agile_rl.objectives.rollback import LevelRollback
+
 
 # What runs did before an option existed, where that is not the option's
 # default: a resumed checkpoint without the field ran with this.
@@ -483,9 +485,9 @@ class PPOConfig:
     if not 0 < self.curriculum_rollback_min_best <= 1:
       raise ValueError(f"curriculum_rollback_min_best="
                        f"{self.curriculum_rollback_min_best!r}; allowed values: (0, 1]")
-    if self.curriculum_rollback_to not in ("best", "promotion"):
+    if self.curriculum_rollback_to not in LevelRollback.KEEP:
       raise ValueError(f"curriculum_rollback_to={self.curriculum_rollback_to!r}; "
-                       "allowed values: best, promotion")
+                       f"allowed values: {', '.join(LevelRollback.KEEP)}")
     if self.curriculum_rollback_below and self.curriculum == "none":
       raise ValueError(f"curriculum_rollback_below={self.curriculum_rollback_below!r} "
                        "needs a curriculum; allowed: 0 with curriculum='none'")
