@@ -1087,3 +1087,46 @@ def test_level_outcomes_of_a_trained_policy_at_the_still_gate():
   assert result.returncode != 0 and "--level 3; allowed values: [0, 2]" in result.stderr
   result = level_outcomes("--level", "0.4", "--gate-angle", "36", "18", "--checkpoints", policy)
   assert result.returncode != 0 and "--gate-angle 36 18; allowed" in result.stderr
+
+
+def outcome_advantages(*args):
+  return subprocess.run([sys.executable, os.path.join(RECIPES, "outcome_advantages.py"), *args],
+                        capture_output=True, text=True, timeout=300,
+                        env={**os.environ, "MUJOCO_GL": "disable"})
+
+
+def test_outcome_advantages_of_a_trained_checkpoint_at_the_still_gate():
+  """recipes/outcome_advantages.py on a committed training checkpoint (the
+  99.78 % run's): at the train ranges with the gate hanging still its
+  sampled actions mostly fly through, the classes' shares add up to 100 %,
+  each class's per-term returns add up to its G0, and a policy file (no
+  critic) and a ghost-gate level are refused before any episode runs."""
+  checkpoint = os.path.join(ROOT, "results", "checkpoints", "rollback_s1_53M.pt")
+  result = outcome_advantages("--level", "1", "--gate-angle", "0", "0", "--sims", "16",
+                              "--checkpoints", checkpoint)
+  assert result.returncode == 0, result.stderr[-3000:]
+  header = next(line for line in result.stdout.splitlines() if line.startswith("| class"))
+  columns = [cell.strip() for cell in header.strip("|").split("|")]
+  rows = {}
+  for line in result.stdout.splitlines():
+    cells = [cell.strip() for cell in line.strip("|").split("|")]
+    if line.startswith("| ") and cells[0] in ("success", "off-centre passage", "passed, crashed",
+                                             "gate contact", "other crash", "no passage"):
+      rows[cells[0]] = cells
+  assert len(rows) == 6
+  shares = {name: float(cells[1].rstrip("%")) for name, cells in rows.items()}
+  assert sum(shares.values()) == pytest.approx(100.0, abs=0.2)
+  assert shares["success"] >= 50.0
+  terms = columns[7:]
+  assert terms, header
+  for name, cells in rows.items():
+    if shares[name] > 0:
+      g0 = float(cells[columns.index("G0")])
+      assert sum(float(cells[columns.index(term)]) for term in terms) == pytest.approx(
+          g0, abs=0.05 * len(terms) + 0.1)
+  policy = os.path.join(ROOT, "policies", "sync_plus_rollback_s1.pt")
+  result = outcome_advantages("--level", "1", "--checkpoints", policy)
+  assert result.returncode != 0 and "--checkpoints:" in result.stderr
+  assert "level" not in result.stdout  # refused before any episode
+  result = outcome_advantages("--level", "0", "--checkpoints", checkpoint)
+  assert result.returncode != 0 and "--level 0; allowed values: (0, 2]" in result.stderr
