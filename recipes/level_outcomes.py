@@ -24,6 +24,17 @@ from ppo import make_curriculum, parse_args
 from ppo_sync_plus import DEFAULTS
 
 
+def level_start_ranges(level, gate_angle=None):
+  """(curriculum, start ranges) of `ppo_sync_plus`'s own curriculum started at
+  `level`; `gate_angle` (LOW, HIGH) [deg] replaces the level's θ0 range."""
+  config, _ = parse_args("level", argv=["--curriculum-start", str(level)], **DEFAULTS)
+  curriculum = make_curriculum(config)
+  ranges = curriculum.ranges
+  if gate_angle is not None:
+    ranges = dataclasses.replace(ranges, gate_angle=tuple(np.radians(gate_angle)))
+  return curriculum, ranges
+
+
 def main(argv=None):
   parser = argparse.ArgumentParser(prog="python recipes/level_outcomes.py",
                                    description=__doc__.splitlines()[0])
@@ -44,11 +55,7 @@ def main(argv=None):
     parser.error(f"--level {args.level:g}; allowed values: [0, 2]")
   if args.episodes < 1:
     parser.error(f"--episodes {args.episodes}; allowed values: >= 1")
-  # ppo_sync_plus's own curriculum, started at --level
-  config, _ = parse_args("level_outcomes", argv=["--curriculum-start", str(args.level)],
-                         **DEFAULTS)
-  level = make_curriculum(config)
-  ranges = dataclasses.replace(level.ranges, gate_angle=tuple(np.radians([low, high])))
+  _, ranges = level_start_ranges(args.level, (low, high))
   print(f"level {args.level:g}, θ0 in [{low:g}, {high:g}]°, {args.episodes} episodes")
   print("| checkpoint | success | crashed | not passed | crash causes "
         "| closest to gate [m] | final distance [m] |")

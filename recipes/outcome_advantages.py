@@ -27,7 +27,6 @@ run 39c). Returns are in the reward's units (before value normalisation).
 """
 
 import argparse
-import dataclasses
 
 import numpy as np
 import torch
@@ -36,13 +35,12 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from agile_rl.envs import find_transforms, make_env
 from agile_rl.envs.termination import MAX_EPISODE_STEPS, crash_cause
 from agile_rl.objectives.checkpoint import load_checkpoint
-from agile_rl.objectives.config import PPOConfig
-from agile_rl.objectives.networks import GaussianHead, make_actor_critic
+from agile_rl.objectives.networks import GaussianHead
+from agile_rl.objectives.policy import build_actor_critic, config_from_dict
 from agile_rl.transforms.episode import CRASHED, SUCCESS
 from agile_rl.transforms.rewards import (GATE_BONUS_PAID_KEY, GatePassage,
                                          TargetAfterPassage)
-from ppo import make_curriculum, parse_args
-from ppo_sync_plus import DEFAULTS
+from level_outcomes import level_start_ranges
 
 APPROACH_DISTANCE = 1.5
 """Drone to ring-centre distance [m] within which a step before any passage
@@ -60,15 +58,8 @@ def training_networks(path):
   if "critic" not in state:
     raise ValueError(f"{path!r} has no critic: a training checkpoint "
                      "(runs/<run>/checkpoint.pt or checkpoints/*.pt) is needed, not a policy file")
-  fields = {field.name for field in dataclasses.fields(PPOConfig)}
-  config = PPOConfig(**{name: tuple(value) if isinstance(value, list) else value
-                        for name, value in state["config"].items() if name in fields})
-  actor, critic, _ = make_actor_critic(
-      config.actor_hidden, config.critic_hidden, distribution=config.distribution,
-      initial_log_std=config.initial_log_std, privileged_critic=config.privileged_critic,
-      observation_scales=config.observation_scales, normalize_value=config.normalize_value,
-      mirror_symmetric=config.mirror_symmetric, hidden_dtype=config.hidden_dtype,
-      action_std_min=config.action_std_min)
+  config = config_from_dict(state["config"])
+  actor, critic, _ = build_actor_critic(config)
   actor.load_state_dict(state["actor"])
   critic.load_state_dict(state["critic"])
   return config, actor, critic
@@ -187,12 +178,7 @@ def main(argv=None):
       parser.error(f"--gate-angle {low:g} {high:g}; allowed: 0 <= LOW <= HIGH <= 90")
   if args.sims < 1:
     parser.error(f"--sims {args.sims}; allowed values: >= 1")
-  curriculum_config, _ = parse_args(
-      "outcome_advantages", argv=["--curriculum-start", str(args.level)], **DEFAULTS)
-  level = make_curriculum(curriculum_config)
-  ranges = level.ranges
-  if args.gate_angle is not None:
-    ranges = dataclasses.replace(ranges, gate_angle=tuple(np.radians(args.gate_angle)))
+  level, ranges = level_start_ranges(args.level, args.gate_angle)
   try:  # every file read before any episode runs
     networks = [training_networks(path) for path in args.checkpoints]
   except (FileNotFoundError, ValueError) as error:

@@ -37,8 +37,8 @@ from agile_rl.objectives.checkpoint import load_checkpoint, save_checkpoint
 from agile_rl.objectives.config import VALUES_BEFORE_OPTION, PPOConfig
 from agile_rl.objectives.curriculum import CURRICULA
 from agile_rl.objectives.kl import LastGaussian, gaussian_kl
-from agile_rl.objectives.networks import GaussianHead, make_actor_critic
-from agile_rl.objectives.policy import DeterministicPolicy
+from agile_rl.objectives.networks import GaussianHead
+from agile_rl.objectives.policy import DeterministicPolicy, build_actor_critic
 from agile_rl.objectives.rollback import (LevelRollback, restore_training_state,
                                           training_state)
 from agile_rl.objectives.values import write_state_values
@@ -156,14 +156,7 @@ def train(config, resume=None, recipe="ppo"):
     apply_curriculum()
   elif config.close_start_share:
     env.base_env.set_ranges(training_ranges(config.ranges))
-  actor, critic, observation_norm = make_actor_critic(
-      config.actor_hidden, config.critic_hidden,
-      distribution=config.distribution, initial_log_std=config.initial_log_std,
-      privileged_critic=config.privileged_critic,
-      observation_scales=config.observation_scales,
-      normalize_value=config.normalize_value,
-      mirror_symmetric=config.mirror_symmetric, hidden_dtype=config.hidden_dtype,
-      action_std_min=config.action_std_min)
+  actor, critic, observation_norm = build_actor_critic(config)
   value_norm = critic.module.value_norm  # None without normalize_value
   action_head = next(m for m in actor.modules() if isinstance(m, GaussianHead))
   if config.compile_networks:  # in place: parameters and state dicts stay the same

@@ -51,6 +51,19 @@ def build_actor(config):
   return actor
 
 
+def build_actor_critic(config):
+  """(actor, critic, observation norm) of a `PPOConfig`, as training builds
+  them (`make_actor_critic` with every network option of the config)."""
+  return make_actor_critic(
+      config.actor_hidden, config.critic_hidden,
+      distribution=config.distribution, initial_log_std=config.initial_log_std,
+      privileged_critic=config.privileged_critic,
+      observation_scales=config.observation_scales,
+      normalize_value=config.normalize_value,
+      mirror_symmetric=config.mirror_symmetric, hidden_dtype=config.hidden_dtype,
+      action_std_min=config.action_std_min)
+
+
 POLICY_FORMAT = "agile_rl.policy/1"
 POLICY_KEYS = ("config", "actor", "frames", "iteration")
 
