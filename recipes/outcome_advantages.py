@@ -71,7 +71,8 @@ def level_env(config, level, ranges, sims, seed):
   env = make_env(sims, 1, reward=config.reward, gate_bonus=config.gate_bonus,
                  rate_loop=config.rate_loop, rate_d_gains=config.rate_d_gains,
                  yaw_rate_max=config.yaw_rate_max, passage_opening=config.passage_opening,
-                 passage_full_speed=config.passage_full_speed, ranges=config.ranges,
+                 passage_full_speed=config.passage_full_speed,
+                 sync_before_passage=config.sync_before_passage, ranges=config.ranges,
                  seed=seed, training=False,
                  hide_gate_after_passage=config.hide_gate_after_passage)
   env.base_env.set_ranges(ranges)

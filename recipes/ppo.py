@@ -119,6 +119,7 @@ def train(config, resume=None, recipe="ppo"):
                  yaw_rate_max=config.yaw_rate_max,
                  passage_opening=config.passage_opening,
                  passage_full_speed=config.passage_full_speed,
+                 sync_before_passage=config.sync_before_passage,
                  ranges=config.ranges, seed=config.seed,
                  staggered_start=config.staggered_start,
                  hide_gate_after_passage=config.hide_gate_after_passage)

@@ -66,6 +66,40 @@ def test_sync_held_after_passage_pays_the_maximum_once_passed():
     assert held.term(None, td).item() == pytest.approx(expected)
 
 
+def test_sync_before_passage_scales_only_the_terms_before_the_passage():
+  """With sync_before_passage = 0.25: 1.5 * 0.25 before the passage, still the
+  maximum 2 after it; in a real env the term pays that share of the unscaled
+  one at every step before a passage."""
+  held, = [term for term in make_reward("sync_through_held", sync_before_passage=0.25)
+           if isinstance(term, SyncHeldAfterPassage)]
+  td = state([0, 0, 3], gate=(2, 1, 3))
+  for passed, expected in [(False, 0.375), (True, SYNC_MAX)]:
+    td.set(GATE_BONUS_PAID_KEY, torch.full((1, 1), passed))
+    td.set((GatePassage.memory, "paid"), torch.zeros(1, 1, dtype=torch.bool))
+    assert held.term(None, td).item() == pytest.approx(expected)
+  terms = {}
+  for scale in (1.0, 0.25):
+    env = make_env(4, reward="sync_through_held", seed=3, sync_before_passage=scale)
+    hover = lambda td: td.set("action", torch.tensor([HOVER] * 4, dtype=torch.float32))
+    rollout = env.rollout(20, hover, break_when_any_done=False)  # 0.33 s: no passage
+    terms[scale] = rollout["next", "reward_terms", "sync_held_after_passage"]
+    env.close()
+  assert terms[1.0].min() > 0
+  torch.testing.assert_close(terms[0.25], 0.25 * terms[1.0])
+
+
+def test_sync_before_passage_is_checked():
+  with pytest.raises(ValueError, match=r"sync_before_passage=1.5; allowed values: \[0, 1\]"):
+    make_reward("sync_through_held", sync_before_passage=1.5)
+  with pytest.raises(ValueError, match="sync_before_passage=0.5 needs reward 'sync_through_held'"):
+    make_reward("sync", sync_before_passage=0.5)
+  with pytest.raises(ValueError, match=r"sync_before_passage=-0.1; allowed values"):
+    PPOConfig(reward="sync_through_held", sync_before_passage=-0.1)
+  with pytest.raises(ValueError, match="sync_before_passage=0.5 needs a reward with "
+                     "SyncHeldAfterPassage; allowed: 'sync_through_held'"):
+    PPOConfig(reward="sync", sync_before_passage=0.5)
+
+
 def test_gate_bonus_term_pays_once():
   bonus = GateBonus()
   before = state([2.0, 0.05, 3.0]).set(GATE_BONUS_PAID_KEY,

@@ -13,7 +13,8 @@ def make_env(num_envs, num_workers=1, reward="sync", ranges="train", seed=None,
              training=True, controller=None, rate_loop="control",
              rate_d_gains=D_GAINS, yaw_rate_max=OMEGA_MAX[2],
              gate_bonus=GATE_BONUS, passage_opening=PASSAGE_OPENING,
-             passage_full_speed=0.0, hide_gate_after_passage=False, **base_kwargs):
+             passage_full_speed=0.0, sync_before_passage=1.0,
+             hide_gate_after_passage=False, **base_kwargs):
   """The swinging-gate task as the policy sees it.
 
   Args:
@@ -29,6 +30,8 @@ def make_env(num_envs, num_workers=1, reward="sync", ranges="train", seed=None,
     passage_full_speed: crossing speed [m/s, world x] from which
       `GatePassage` pays in full, slower passages in proportion (0: any
       speed; rewards with that term only).
+    sync_before_passage: factor [-] on r_sync before the passage, in [0, 1]
+      (reward "sync_through_held" only; 1: unscaled).
     controller: a `CTBRController` (None: the default one, with `rate_loop`).
     rate_loop: "control" (the rate law once per control step, 60 Hz) or
       "physics" (at every physics substep, inside the base env).
@@ -50,7 +53,8 @@ def make_env(num_envs, num_workers=1, reward="sync", ranges="train", seed=None,
     The raw keys, ``("reward_terms", NAME)`` and ``"episode"`` stay available.
   """
   # bad names fail here, before any env is built
-  rewards = make_reward(reward, gate_bonus, passage_opening, passage_full_speed)
+  rewards = make_reward(reward, gate_bonus, passage_opening, passage_full_speed,
+                        sync_before_passage)
   after_rewards = []  # transforms that read the rewards' memories of the step's end
   if hide_gate_after_passage:
     passage_keys = [term.paid_key for term in rewards if isinstance(term, OneTimeTerm)]

@@ -39,6 +39,11 @@ class PPOConfig:
   full; a slower passage earns min(1, v_x / passage_full_speed) of it, so
   that creeping through the plane, where the swinging ring hits a drone that
   does not move with it, is worth less than crossing fast. 0: any speed."""
+  sync_before_passage: float = 1.0
+  """Factor [-] in [0, 1] on r_sync before the passage in reward
+  "sync_through_held" (after it the terms are held at their maximum): below
+  1, lingering in line with the ring without passing pays less (docs/
+  learning.md 39c: 180 of such an episode's 197). 1: unscaled."""
   rate_loop: str = "control"
   """The CTBR rate loop: "control" (once per 60 Hz control step) or "physics"
   (at every physics substep, 240 Hz); see `make_env`."""
@@ -386,7 +391,8 @@ class PPOConfig:
 
   def __post_init__(self):
     from agile_rl.transforms.rewards import (PASSAGE_OPENING, REWARDS, GatePassage,
-                                             TargetAfterPassage)
+                                             SyncHeldAfterPassage, TargetAfterPassage,
+                                             check_sync_before_passage)
     from agile_rl.envs.initial_state import RANGES
     from agile_rl.objectives.networks import DISTRIBUTIONS, HIDDEN_DTYPES
     def rewards_with(term):  # the reward names whose terms include `term`
@@ -524,6 +530,13 @@ class PPOConfig:
         raise ValueError(
             "passage_full_speed needs a reward with GatePassage; "
             f"allowed: {rewards_with(GatePassage)} (got reward={self.reward!r})")
+    check_sync_before_passage(self.sync_before_passage)
+    if (self.sync_before_passage != 1.0
+        and SyncHeldAfterPassage not in REWARDS[self.reward]):
+      raise ValueError(
+          f"sync_before_passage={self.sync_before_passage!r} needs a reward with "
+          f"SyncHeldAfterPassage; allowed: {rewards_with(SyncHeldAfterPassage)} "
+          f"(got reward={self.reward!r})")
     if not self.yaw_rate_max >= 0:
       raise ValueError(f"yaw_rate_max={self.yaw_rate_max!r}; allowed values: "
                        ">= 0 rad/s (0 holds the heading)")

@@ -373,13 +373,34 @@ class SyncHeldAfterPassage(SyncReward):
   ring, but a passage still buys what "sync_through" pays for it (r_target
   and the sync terms' ~2 a step until the episode ends), where switching the
   terms off takes ~2 a step of that price away. Place it after both
-  one-time terms: it reads their memories of the step's end."""
+  one-time terms: it reads their memories of the step's end.
+
+  `scale_before` [-] multiplies r_sync before the passage (1: as above).
+  Below 1 it makes lingering in line with the ring, which never passes,
+  worth less against a passage (docs/learning.md 39c: 180 of such an
+  episode's discounted 197), while the held maximum after the passage
+  stays what a passage buys."""
 
   name = "sync_held_after_passage"
 
+  def __init__(self, scale_before=1.0):
+    super().__init__()
+    self.scale_before = check_sync_before_passage(scale_before)
+
   def term(self, tensordict, next_tensordict):
     r_sync = super().term(tensordict, next_tensordict)
+    if self.scale_before != 1.0:
+      r_sync = self.scale_before * r_sync
     return r_sync.masked_fill(passed_through(next_tensordict), SYNC_MAX)
+
+
+def check_sync_before_passage(scale):
+  """`scale` as a float in [0, 1], else a ValueError naming the parameter."""
+  scale = float(scale)
+  if not 0 <= scale <= 1:
+    raise ValueError(f"sync_before_passage={scale!r}; allowed values: [0, 1] "
+                     "(the factor on r_sync before the passage; 1: unscaled)")
+  return scale
 
 
 REWARDS = {
@@ -401,7 +422,7 @@ REWARDS = {
 
 
 def make_reward(name, gate_bonus=GATE_BONUS, passage_opening=PASSAGE_OPENING,
-                passage_full_speed=0.0):
+                passage_full_speed=0.0, sync_before_passage=1.0):
   """The reward function `name` as a `Compose` of its terms: the thesis's
   "target", "sparse" or "sync", or beyond the thesis "sync_progress" (sync +
   `GateProgress`), "sync_passage" (sync_progress + `GatePassage`) and
@@ -415,7 +436,8 @@ def make_reward(name, gate_bonus=GATE_BONUS, passage_opening=PASSAGE_OPENING,
   miss distance at which `GatePassage` pays nothing (default: where the drone
   touches the ring; the bonus sphere's 0.1 m asks for more precision),
   `passage_full_speed` [m/s] the crossing speed from which it pays in full
-  (0: any speed)."""
+  (0: any speed); `sync_before_passage` [-] the factor on r_sync before the
+  passage of `SyncHeldAfterPassage` ("sync_through_held" only; 1: none)."""
   if name not in REWARDS:
     raise ValueError(f"reward={name!r}; allowed values: "
                      f"{', '.join(map(repr, REWARDS))}")
@@ -430,7 +452,13 @@ def make_reward(name, gate_bonus=GATE_BONUS, passage_opening=PASSAGE_OPENING,
   if not passage_full_speed >= 0:
     raise ValueError(f"passage_full_speed={passage_full_speed!r}; allowed "
                      "values: >= 0 m/s (0: any speed in full)")
+  sync_before_passage = check_sync_before_passage(sync_before_passage)
+  if sync_before_passage != 1.0 and SyncHeldAfterPassage not in REWARDS[name]:
+    raise ValueError(f"sync_before_passage={sync_before_passage!r} needs reward "
+                     f"'sync_through_held' (got reward={name!r}); 1.0 for the others")
   def build(term):
+    if term is SyncHeldAfterPassage:
+      return term(scale_before=sync_before_passage)
     if term is GateBonus:
       return term(gate_bonus)
     if term is GatePassage:
