@@ -279,11 +279,13 @@ def train(config, resume=None, recipe="ppo"):
   def batches_per_update():
     # --full-ranges-batches: more samples per update once the curriculum has
     # widened to the full ranges, where the aim must hold (runs 19d-20b),
-    # from --full-ranges-batches-from on, or at a level held for
-    # --full-ranges-batches-after-frames (a stall)
+    # from --full-ranges-batches-from on (up to --full-ranges-batches-until),
+    # or at a level held for --full-ranges-batches-after-frames (a stall)
     stall = config.full_ranges_batches_after_frames
-    joined = (curriculum is None
-              or curriculum.progress >= config.full_ranges_batches_from - 1e-9
+    progress = curriculum.progress if curriculum is not None else 1.0
+    joined = (progress >= 1 - 1e-9
+              or (config.full_ranges_batches_from - 1e-9 <= progress
+                  < config.full_ranges_batches_until - 1e-9)
               or (stall > 0 and curriculum.batches_at_level
                   * config.frames_per_batch >= stall))
     return config.full_ranges_batches if joined else 1

@@ -354,6 +354,31 @@ def test_full_ranges_batches_from_joins_them_at_an_earlier_level(tmp_path):
   assert [level for _, level in levels] == pytest.approx([0.8, 0.9, 1.0, 1.0])
 
 
+def test_full_ranges_batches_until_leaves_a_gap_of_single_batches(tmp_path):
+  """--full-ranges-batches-from 0.2 --full-ranges-batches-until 0.6 with
+  levels from 0.5 (progress = (level - 0.5) / 0.5): levels 0.6 and 0.7
+  train on two batches an update, 0.5, 0.8 and 0.9 on one, and the full
+  ranges on two again. The patience (1000 steps: two 512-step batches)
+  promotes every level after two collected batches."""
+  result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "6144",
+                      "--curriculum-start", "0.5", "--curriculum-step", "0.1",
+                      "--curriculum-patience-frames", "1000",
+                      "--full-ranges-batches", "2", "--full-ranges-batches-from", "0.2",
+                      "--full-ranges-batches-until", "0.6",
+                      "--curriculum-widen-to", "none", "--logger", "csv")
+  assert result.returncode == 0, result.stderr[-3000:]
+  joined = logged_scalars(tmp_path, "ppo_sync_plus_s0", "batches_joined")
+  levels = logged_scalars(tmp_path, "ppo_sync_plus_s0", "curriculum_level")
+  assert [frames for frames, _ in joined] == [frames for frames, _ in levels]
+  # an update trains at the level the update before it logged (after promotion)
+  trained_at = [0.5] + [level for _, level in levels[:-1]]
+  assert trained_at == pytest.approx([0.5, 0.5, 0.6, 0.7, 0.8, 0.8, 0.9, 0.9, 1.0])
+  assert [batches for _, batches in joined] == [1, 1, 2, 2, 1, 1, 1, 1, 2]
+  result = run_recipe("ppo_sync_plus", tmp_path, "--full-ranges-batches-from", "0.6",
+                      "--full-ranges-batches-until", "0.5")
+  assert result.returncode == 2 and "full_ranges_batches_until" in result.stderr
+
+
 def test_full_ranges_batches_after_frames_join_them_at_a_stalled_level(tmp_path):
   """--full-ranges-batches-after-frames 1000: a level held for two 512-step
   batches trains on two at a time until it changes (here by the patience,

@@ -85,6 +85,14 @@ class PPOConfig:
   applies: 1, once at the full ranges (the default); lower joins the
   batches from an earlier level on (docs/learning.md, 22c). Without a
   curriculum the batches are joined throughout either way."""
+  full_ranges_batches_until: float = 1.0
+  """The curriculum's progress, in [full_ranges_batches_from, 1], from which
+  the updates go back to one batch until the full ranges, where they join
+  again: with from 0.3 and until 0.6 (ppo_sync_plus's levels start at 0, so
+  progress is the level) the levels 0.3-0.5 and the full ranges train on
+  full_ranges_batches, the others on one. 1 (the default): no gap.
+  For the levels where seed 2's policy fell with one batch and held with
+  two (39d), without 40a's larger updates at every level."""
   full_ranges_batches_after_frames: int = 0
   """Beyond the thesis: env steps at one curriculum level (from its
   promotion) after which the updates join full_ranges_batches collected
@@ -455,6 +463,10 @@ class PPOConfig:
     if not 0 <= self.full_ranges_batches_from <= 1:
       raise ValueError(f"full_ranges_batches_from={self.full_ranges_batches_from!r}; "
                        "allowed values: [0, 1]")
+    if not self.full_ranges_batches_from <= self.full_ranges_batches_until <= 1:
+      raise ValueError(f"full_ranges_batches_until={self.full_ranges_batches_until!r}; "
+                       "allowed values: [full_ranges_batches_from "
+                       f"({self.full_ranges_batches_from!r}), 1]")
     # StartRanges checks the share and the depth, before anything runs
     dataclasses.replace(RANGES[self.ranges], close_start_share=self.close_start_share,
                         close_start_depth=self.close_start_depth)
