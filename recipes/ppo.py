@@ -6,8 +6,8 @@
 
 Read top to bottom: options -> envs and networks -> PPO loss and GAE ->
 (resume) -> loop: collect (joining batches at the full ranges), GAE,
-minibatch epochs, learning-rate schedule, observation statistics, logging,
-evaluation, checkpoints.
+minibatch epochs, learning-rate schedule, observation statistics, the late
+actors' mean (--average-actor-last), logging, evaluation, checkpoints.
 """
 
 import argparse
@@ -32,13 +32,15 @@ from agile_rl.envs.factory import load_start_state_dicts, start_state_dicts
 from agile_rl.envs.initial_state import start_ranges
 from agile_rl.envs.termination import MAX_EPISODE_STEPS
 from agile_rl.evaluation import run_episodes, summarize
+from agile_rl.objectives.averaging import WeightAverage
 from agile_rl.objectives.bounds import bounds_loss, share_beyond
 from agile_rl.objectives.checkpoint import load_checkpoint, save_checkpoint
 from agile_rl.objectives.config import VALUES_BEFORE_OPTION, PPOConfig
 from agile_rl.objectives.curriculum import CURRICULA
 from agile_rl.objectives.kl import LastGaussian, gaussian_kl
 from agile_rl.objectives.networks import GaussianHead
-from agile_rl.objectives.policy import DeterministicPolicy, build_actor_critic
+from agile_rl.objectives.policy import (DeterministicPolicy, build_actor_critic,
+                                        write_policy)
 from agile_rl.objectives.rollback import (LevelRollback, restore_training_state,
                                           training_state)
 from agile_rl.objectives.values import write_state_values
@@ -164,6 +166,8 @@ def train(config, resume=None, recipe="ppo"):
     action_head.compile()
     critic.module.compile()
   current_gaussian = LastGaussian(action_head)  # what the loss's pass computed
+  # --average-actor-last: the mean of the last updates' actors, averaged.pt
+  actor_average = WeightAverage(actor) if config.average_actor_last else None
 
   # --- PPO loss and GAE ------------------------------------------------------
   loss_module = ClipPPOLoss(
@@ -219,6 +223,8 @@ def train(config, resume=None, recipe="ppo"):
       apply_curriculum()
     if rollback is not None and "rollback" in state:
       rollback.load_state_dict(state["rollback"])
+    if actor_average is not None and "actor_average" in state:
+      actor_average.load_state_dict(state["actor_average"])
     # The envs' start-state samplers, kept gate angles and clocks: the resumed
     # run draws the starts the interrupted one would have, and every episode
     # restarts but ends when the interrupted one would have, so the
@@ -242,7 +248,16 @@ def train(config, resume=None, recipe="ppo"):
         "wall_time": wall_time, "evaluations": evaluations,
         "start_states": start_state_dicts(env.base_env),
         **({"curriculum": curriculum.state_dict()} if curriculum else {}),
-        **({"rollback": rollback.state_dict()} if rollback else {})})
+        **({"rollback": rollback.state_dict()} if rollback else {}),
+        **({"actor_average": actor_average.state_dict()} if actor_average else {})})
+
+  def write_averaged_policy(path):
+    write_policy(path, {"config": config.to_dict(),
+                        "actor": actor_average.averaged_state_dict(),
+                        "frames": frames, "iteration": iteration},
+                 provenance={"averaged_updates": actor_average.count,
+                             "averaged_from_frames": actor_average.first_step,
+                             "averaged_to_frames": actor_average.last_step})
 
   # --- logging ------------------------------------------------------------------
   if config.logger == "wandb":
@@ -377,6 +392,8 @@ def train(config, resume=None, recipe="ppo"):
       # same statistics, and its first minibatch starts at KL ~ 0.
       if config.normalize_observations:
         observation_norm.update(batch["observation"])
+      if actor_average is not None and config.averages_actor_at(frames):
+        actor_average.update(frames)
       updated = time.perf_counter()
       wall_time += updated - start
 
@@ -479,9 +496,19 @@ def train(config, resume=None, recipe="ppo"):
         if result["success_rate"] > best_success:
           best_success = result["success_rate"]
           checkpoint(os.path.join(run_dir, "best.pt"))
+        if actor_average is not None and actor_average.count:
+          with actor_average.swapped_in():  # the same starts as the run's own
+            averaged, _ = evaluate(DeterministicPolicy(actor), config)
+          log({f"eval_averaged/{k}": v for k, v in averaged.items()}, frames)
       if (passed_multiple(config.checkpoint_every, joined) or last
           or stop["requested"]):
         checkpoint(checkpoint_path)
+        if actor_average is not None and actor_average.count:
+          write_averaged_policy(os.path.join(run_dir, "averaged.pt"))
+          if last:
+            tqdm.tqdm.write(f"averaged.pt: the mean actor of the last "
+                            f"{actor_average.count} updates, "
+                            f"{actor_average.first_step:,} to {frames:,} frames")
         if config.keep_checkpoints:  # a copy: serialised once
           kept = os.path.join(run_dir, "checkpoints", f"{frames:012d}.pt")
           os.makedirs(os.path.dirname(kept), exist_ok=True)

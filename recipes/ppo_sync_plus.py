@@ -175,6 +175,13 @@ after 20c (since session 20), the widening to the test ranges after 21d
 (session 33), the bounds loss with the per-update rate after 35a and 36a
 (since session 34); the first three are not ablated one by
 one, and the last five were measured with the fast loop only.
+
+The recipe also writes averaged.pt, the mean actor of the budget's last
+fifth of updates (`--average-actor-last 0.2`, since session 45; it changes
+nothing in training): late checkpoints of one run swing by up to 12 points
+of success while the mean of their weights flies near the best of them
+(run 44a: final checkpoint 85.4 %, the mean of its last 13 M steps' kept
+checkpoints 93.5 %, run 44b).
 """
 
 from ppo import main
@@ -191,7 +198,7 @@ DEFAULTS = dict(
     actor_hidden=(128, 128), critic_hidden=(128, 128), mirror_symmetric=True,
     full_ranges_batches=2, curriculum_widen_to="test",
     action_std_min=0.1, action_std_min_until_level=2.0, total_frames=65_536_000,
-    lr_adapt_every="update", bounds_loss_coeff=1.0)
+    lr_adapt_every="update", bounds_loss_coeff=1.0, average_actor_last=0.2)
 
 if __name__ == "__main__":
   main("ppo_sync_plus", **DEFAULTS)

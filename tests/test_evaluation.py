@@ -269,9 +269,11 @@ def test_seed_band_ends_where_the_shortest_seed_stops():
 def test_evaluate_recipe_and_plots_from_a_tiny_run(tmp_path):
   tiny = ["--num-envs", "32", "--horizon", "16", "--minibatch-size", "256",
           "--eval-every", "2", "--eval-episodes", "8", "--total-frames", "2048",
-          "--run-dir", tmp_path / "runs", "--rate-d-gains", 0, 0.5, 0]
+          "--run-dir", tmp_path / "runs", "--rate-d-gains", 0, 0.5, 0,
+          "--average-actor-last", 0.5]  # its evaluations drawn dashed
   assert recipe("ppo_sync", *tiny).returncode == 0
   run = tmp_path / "runs" / "ppo_sync_s0"
+  assert os.path.isfile(run / "scalars" / "eval_averaged" / "success_rate.csv")
   out = tmp_path / "results" / "sync_train"
   result = recipe("evaluate", "--checkpoint", run / "checkpoint.pt", "--episodes", 40,
                   "--num-envs", 20, "--trajectories", 4, "--out", out)

@@ -16,6 +16,7 @@ from tensordict import TensorDict
 
 from agile_rl import load_policy
 from agile_rl.envs import make_env
+from agile_rl.objectives.averaging import WeightAverage
 from agile_rl.objectives.checkpoint import load_checkpoint, save_checkpoint
 from agile_rl.objectives.config import PPOConfig
 from agile_rl.objectives.policy import average_policies, export_policy, read_policy
@@ -272,6 +273,78 @@ def test_kept_checkpoints_average_into_a_policy_file(tmp_path):
   assert not os.path.exists(tmp_path / "bad.pt")
   with pytest.raises(ValueError, match="paths: 1 given; averaging needs at least two"):
     average_policies(kept[:1], tmp_path / "one.pt")
+
+
+def test_weight_average_means_float_state_and_swaps_back():
+  module = torch.nn.Linear(3, 2)
+  module.register_buffer("count", torch.tensor(0))  # integer state: the last
+  average = WeightAverage(module)
+  with pytest.raises(ValueError, match="no update taken in yet"):
+    average.averaged_state_dict()
+  weights = [torch.randn(2, 3) for _ in range(3)]
+  for step, weight in enumerate(weights):
+    with torch.no_grad():
+      module.weight.copy_(weight)
+      module.count.fill_(step)
+    average.update(step=10 * step)
+  assert (average.count, average.first_step, average.last_step) == (3, 0, 20)
+  mean = average.averaged_state_dict()
+  torch.testing.assert_close(mean["weight"], sum(weights) / 3)
+  assert mean["weight"].dtype == torch.float32 and mean["count"] == 2
+  with average.swapped_in():
+    torch.testing.assert_close(module.weight, sum(weights) / 3)
+  assert torch.equal(module.weight, weights[-1])  # its own again, exactly
+  copy = WeightAverage(module)
+  copy.load_state_dict(average.state_dict())
+  torch.testing.assert_close(copy.averaged_state_dict()["weight"], mean["weight"])
+
+
+def test_average_actor_last_writes_the_mean_of_the_last_updates(tmp_path):
+  """--average-actor-last 0.5 of 4 updates: averaged.pt is the mean of the
+  actors after updates 3 and 4 (those the kept checkpoints hold), scored by
+  the last evaluation, and a resume carries the running mean on."""
+  flags = ("--total-frames", "2048", "--average-actor-last", "0.5",
+           "--keep-checkpoints", "true", "--checkpoint-every", "1")
+  result = run_recipe("ppo_sync", tmp_path / "whole", *flags)
+  assert result.returncode == 0, result.stderr[-3000:]
+  run = tmp_path / "whole" / "ppo_sync_s0"
+  assert "the mean actor of the last 2 updates, 1,536 to 2,048 frames" in result.stdout
+  kept = {int(os.path.basename(p)[:-3]): load_checkpoint(p)
+          for p in glob.glob(os.path.join(run, "checkpoints", "*.pt"))}
+  assert sorted(kept) == [512, 1024, 1536, 2048]
+  assert kept[1024]["actor_average"]["count"] == 0  # nothing averaged yet
+  assert kept[1536]["actor_average"]["count"] == 1
+  averaged = read_policy(run / "averaged.pt")
+  assert averaged["frames"] == 2048 and averaged["provenance"] == {
+      "averaged_updates": 2, "averaged_from_frames": 1536, "averaged_to_frames": 2048}
+  by_hand = average_policies([run / "checkpoints" / f"{f:012d}.pt" for f in (1536, 2048)],
+                             tmp_path / "by_hand.pt")
+  weight = "module.0.module.mlp.0.weight"
+  assert not torch.equal(kept[1536]["actor"][weight], kept[2048]["actor"][weight])
+  for key, value in by_hand["actor"].items():
+    torch.testing.assert_close(averaged["actor"][key], value)
+  evaluations = logged_scalars(tmp_path / "whole", "ppo_sync_s0", "success_rate",
+                               group="eval_averaged")
+  assert [frames for frames, _ in evaluations] == [2048]
+  env = make_env(3, seed=1)
+  action = load_policy(run / "averaged.pt")(env.reset())["action"]
+  assert action.shape == (3, 4) and torch.isfinite(action).all()
+  env.close()
+
+  # resumed after update 3: the mean goes on from the checkpoint's
+  resumed = run_recipe("ppo_sync", tmp_path / "resumed", *flags, "--resume",
+                       str(run / "checkpoints" / "000000001536.pt"))
+  assert resumed.returncode == 0, resumed.stderr[-3000:]
+  again = tmp_path / "resumed" / "ppo_sync_s0"
+  last = load_checkpoint(again / "checkpoint.pt")
+  assert last["actor_average"]["count"] == 2
+  for key, value in read_policy(again / "averaged.pt")["actor"].items():
+    torch.testing.assert_close(value, (kept[1536]["actor"][key] + last["actor"][key]) / 2)
+
+  bad = run_recipe("ppo_sync", tmp_path / "bad", "--average-actor-last", "1.5")
+  assert bad.returncode == 2
+  assert "average_actor_last=1.5; allowed values: [0, 1]" in bad.stderr
+  assert not os.path.exists(tmp_path / "bad")
 
 
 def test_bad_checkpoints_give_clear_errors(sync_run, tmp_path):

@@ -57,7 +57,9 @@ def learning_curves(runs, path, curves=(("eval/success_rate", "evaluation succes
   per seed]}.
   Mean over seeds and their min-max band, on the longest seed's steps, up to
   the shortest seed's last step: a stopped run is not held at its last value.
-  Past that, the longer seeds' own curves go on, thin."""
+  Past that, the longer seeds' own curves go on, thin. Evaluations of a
+  run's averaged actor (`eval_averaged/*`, --average-actor-last), where
+  logged, are drawn dashed."""
   figure, axes = plt.subplots(1, len(curves), figsize=(6 * len(curves), 4))
   # other runs (ablations) take the tab10 colours the recipes do not use
   spare = iter([f"tab:{c}" for c in ("purple", "brown", "pink", "gray", "olive",
@@ -77,6 +79,14 @@ def learning_curves(runs, path, curves=(("eval/success_rate", "evaluation succes
         beyond = s >= steps[-1]
         if beyond.sum() > 1:
           axis.plot(s[beyond] / 1e6, v[beyond], color=colour, linewidth=0.8, alpha=0.6)
+      # --average-actor-last: the averaged actor's evaluations, dashed
+      averaged = name.replace("eval/", "eval_averaged/", 1)
+      shown = [f for f in folders if name.startswith("eval/") and
+               os.path.isfile(os.path.join(f, "scalars", f"{averaged}.csv"))]
+      for i, folder in enumerate(shown):
+        s, v = read_scalar(folder, averaged)
+        axis.plot(s / 1e6, v, color=colour, linestyle="--", marker=".",
+                  label=f"{label}, averaged actor" if i == 0 else None)
     axis.set_xlabel("env steps [M]")
     axis.set_title(title)
     axis.grid(alpha=0.3)

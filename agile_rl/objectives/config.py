@@ -390,6 +390,15 @@ class PPOConfig:
   """Also keep every checkpoint written as checkpoints/<frames>.pt in the run's
   folder (about 3 MB each with [128, 128] networks), e.g. to average the late
   policies (recipes/average_policies.py); checkpoint.pt is the latest either way."""
+  average_actor_last: float = 0.0
+  """Beyond the thesis: the share of the budget (total_frames), at its end,
+  over whose updates the actor's weights are averaged (equal weights, after
+  every update; `agile_rl.objectives.averaging`), written as the policy
+  file averaged.pt beside checkpoint.pt at every checkpoint and scored by
+  every evaluation from then on (eval_averaged/*); in [0, 1], 0: off. Late
+  checkpoints swing by up to 12 points of success while their mean flies
+  near the best of them (docs/learning.md, runs 44a and 44b). Changes
+  nothing in training."""
   logger: str = "wandb"
   """"wandb" (offline unless WANDB_MODE says otherwise) or "csv"."""
   run_dir: str = "runs"
@@ -423,6 +432,9 @@ class PPOConfig:
       if int(getattr(self, name)) < 1:
         raise ValueError(f"{name}={getattr(self, name)!r}; allowed values: "
                          "integers >= 1")
+    if not 0 <= self.average_actor_last <= 1:
+      raise ValueError(f"average_actor_last={self.average_actor_last!r}; "
+                       "allowed values: [0, 1] (a share of total_frames; 0: off)")
     if self.eval_every < 0:
       raise ValueError(f"eval_every={self.eval_every!r}; allowed values: "
                        "integers >= 0 (0: never)")
@@ -639,6 +651,12 @@ class PPOConfig:
     elif kl < kl_target / 2:
       lr = min(lr * 1.5, LR_MAX)
     return max(lr, self.lr_min)  # also a floor raised on --resume
+
+  def averages_actor_at(self, frames):
+    """Whether the update after `frames` env steps is one of those that
+    average_actor_last averages: of the budget's last share."""
+    return (self.average_actor_last > 0
+            and frames > (1 - self.average_actor_last) * self.total_frames)
 
   def to_dict(self):
     return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}

@@ -72,13 +72,14 @@ def export_policy(checkpoint_path, policy_path, **provenance):
   """Writes the actor, config and counters of a training checkpoint to a
   policy file (atomically); `provenance` (e.g. command, wall time) is stored
   beside them. Returns the policy file's state."""
-  return _write_policy(policy_path, load_checkpoint(checkpoint_path),
+  return write_policy(policy_path, load_checkpoint(checkpoint_path),
                        source=str(checkpoint_path), provenance=dict(provenance))
 
 
-def _write_policy(policy_path, state, **fields):
-  """Writes the POLICY_KEYS of `state`, updated by `fields`, as a policy file
-  (atomically); returns what it wrote."""
+def write_policy(policy_path, state, **fields):
+  """Writes the POLICY_KEYS of `state` ("config": a PPOConfig dict, "actor":
+  its state dict, "frames", "iteration"), updated by `fields`, as a policy
+  file (atomically); returns what it wrote."""
   policy = {key: state[key] for key in POLICY_KEYS}
   policy.update(fields)
   save_checkpoint(policy_path, dict(policy, format=POLICY_FORMAT))
@@ -125,7 +126,7 @@ def average_policies(paths, policy_path, **provenance):
       actor[key] = torch.stack([state["actor"][key] for state in states]).mean(0)
     else:
       actor[key] = value
-  return _write_policy(policy_path, last, actor=actor, source=paths,
+  return write_policy(policy_path, last, actor=actor, source=paths,
                        provenance=dict(provenance,
                                        averaged_frames=[s["frames"] for s in states]))
 
