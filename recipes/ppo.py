@@ -225,6 +225,9 @@ def train(config, resume=None, recipe="ppo"):
       rollback.load_state_dict(state["rollback"])
     if actor_average is not None and "actor_average" in state:
       actor_average.load_state_dict(state["actor_average"])
+    elif actor_average is not None and config.averages_actor_at(frames):
+      print(f"the checkpoint holds no actor average: averaged.pt averages "
+            f"from {frames:,} frames on", file=sys.stderr)
     # The envs' start-state samplers, kept gate angles and clocks: the resumed
     # run draws the starts the interrupted one would have, and every episode
     # restarts but ends when the interrupted one would have, so the
@@ -249,7 +252,8 @@ def train(config, resume=None, recipe="ppo"):
         "start_states": start_state_dicts(env.base_env),
         **({"curriculum": curriculum.state_dict()} if curriculum else {}),
         **({"rollback": rollback.state_dict()} if rollback else {}),
-        **({"actor_average": actor_average.state_dict()} if actor_average else {})})
+        **({"actor_average": actor_average.state_dict()}
+           if actor_average is not None else {})})
 
   def write_averaged_policy(path):
     write_policy(path, {"config": config.to_dict(),

@@ -341,6 +341,16 @@ def test_average_actor_last_writes_the_mean_of_the_last_updates(tmp_path):
   for key, value in read_policy(again / "averaged.pt")["actor"].items():
     torch.testing.assert_close(value, (kept[1536]["actor"][key] + last["actor"][key]) / 2)
 
+  # a checkpoint from before the option: the mean starts at the resume, said
+  older = tmp_path / "older.pt"
+  save_checkpoint(older, {k: v for k, v in kept[1536].items()
+                          if k not in ("actor_average", "format")})
+  resumed = run_recipe("ppo_sync", tmp_path / "older", *flags, "--resume", str(older))
+  assert resumed.returncode == 0, resumed.stderr[-3000:]
+  assert "holds no actor average: averaged.pt averages from 1,536 frames on" in resumed.stderr
+  assert read_policy(tmp_path / "older" / "ppo_sync_s0" / "averaged.pt")[
+      "provenance"]["averaged_updates"] == 1
+
   bad = run_recipe("ppo_sync", tmp_path / "bad", "--average-actor-last", "1.5")
   assert bad.returncode == 2
   assert "average_actor_last=1.5; allowed values: [0, 1]" in bad.stderr

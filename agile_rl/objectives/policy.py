@@ -73,7 +73,7 @@ def export_policy(checkpoint_path, policy_path, **provenance):
   policy file (atomically); `provenance` (e.g. command, wall time) is stored
   beside them. Returns the policy file's state."""
   return write_policy(policy_path, load_checkpoint(checkpoint_path),
-                       source=str(checkpoint_path), provenance=dict(provenance))
+                      source=str(checkpoint_path), provenance=dict(provenance))
 
 
 def write_policy(policy_path, state, **fields):
@@ -127,8 +127,8 @@ def average_policies(paths, policy_path, **provenance):
     else:
       actor[key] = value
   return write_policy(policy_path, last, actor=actor, source=paths,
-                       provenance=dict(provenance,
-                                       averaged_frames=[s["frames"] for s in states]))
+                      provenance=dict(provenance,
+                                      averaged_frames=[s["frames"] for s in states]))
 
 
 def read_policy(path):
