@@ -167,7 +167,7 @@ def train(config, resume=None, recipe="ppo"):
     critic.module.compile()
   current_gaussian = LastGaussian(action_head)  # what the loss's pass computed
   # --average-actor-last: the mean of the last updates' actors, averaged.pt
-  actor_average = WeightAverage(actor) if config.average_actor_last else None
+  actor_average = WeightAverage() if config.average_actor_last else None
 
   # --- PPO loss and GAE ------------------------------------------------------
   loss_module = ClipPPOLoss(
@@ -397,7 +397,7 @@ def train(config, resume=None, recipe="ppo"):
       if config.normalize_observations:
         observation_norm.update(batch["observation"])
       if actor_average is not None and config.averages_actor_at(frames):
-        actor_average.update(frames)
+        actor_average.update(actor.state_dict(), frames)
       updated = time.perf_counter()
       wall_time += updated - start
 
@@ -501,7 +501,7 @@ def train(config, resume=None, recipe="ppo"):
           best_success = result["success_rate"]
           checkpoint(os.path.join(run_dir, "best.pt"))
         if actor_average is not None and actor_average.count:
-          with actor_average.swapped_in():  # the same starts as the run's own
+          with actor_average.swapped_in(actor):  # the same starts as the run's own
             averaged, _ = evaluate(DeterministicPolicy(actor), config)
           log({f"eval_averaged/{k}": v for k, v in averaged.items()}, frames)
       if (passed_multiple(config.checkpoint_every, joined) or last

@@ -278,7 +278,7 @@ def test_kept_checkpoints_average_into_a_policy_file(tmp_path):
 def test_weight_average_means_float_state_and_swaps_back():
   module = torch.nn.Linear(3, 2)
   module.register_buffer("count", torch.tensor(0))  # integer state: the last
-  average = WeightAverage(module)
+  average = WeightAverage()
   with pytest.raises(ValueError, match="no update taken in yet"):
     average.averaged_state_dict()
   weights = [torch.randn(2, 3) for _ in range(3)]
@@ -286,17 +286,29 @@ def test_weight_average_means_float_state_and_swaps_back():
     with torch.no_grad():
       module.weight.copy_(weight)
       module.count.fill_(step)
-    average.update(step=10 * step)
+    average.update(module.state_dict(), step=10 * step)
   assert (average.count, average.first_step, average.last_step) == (3, 0, 20)
+  with torch.no_grad():  # the mean is of the states taken in, not the module's now
+    module.weight.zero_()
+    module.count.fill_(7)
   mean = average.averaged_state_dict()
   torch.testing.assert_close(mean["weight"], sum(weights) / 3)
   assert mean["weight"].dtype == torch.float32 and mean["count"] == 2
-  with average.swapped_in():
+  assert list(mean) == list(module.state_dict())
+  with average.swapped_in(module):
     torch.testing.assert_close(module.weight, sum(weights) / 3)
-  assert torch.equal(module.weight, weights[-1])  # its own again, exactly
-  copy = WeightAverage(module)
+    assert module.count == 2
+  assert not module.weight.any() and module.count == 7  # its own again, exactly
+  copy = WeightAverage()
   copy.load_state_dict(average.state_dict())
-  torch.testing.assert_close(copy.averaged_state_dict()["weight"], mean["weight"])
+  assert copy.averaged_state_dict().keys() == mean.keys()
+  for key, value in mean.items():
+    assert torch.equal(copy.averaged_state_dict()[key], value)
+  with pytest.raises(ValueError, match="keys differ"):
+    average.update({"weight": module.weight})
+  written_before = {k: v for k, v in average.state_dict().items() if k != "last"}
+  copy.load_state_dict(written_before)  # session 45's checkpoints: float entries only
+  assert torch.equal(copy.averaged_state_dict()["weight"], mean["weight"])
 
 
 def test_average_actor_last_writes_the_mean_of_the_last_updates(tmp_path):

@@ -10,6 +10,7 @@ import torch
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from agile_rl.objectives.averaging import WeightAverage
 from agile_rl.objectives.checkpoint import (FORMAT, load_checkpoint, read_state,
                                             save_checkpoint)
 from agile_rl.objectives.config import PPOConfig, with_current_names
@@ -98,8 +99,9 @@ def average_policies(paths, policy_path, **provenance):
   """Writes a policy file whose actor is the mean of the actors of `paths`
   (policy files or checkpoints of one run's late iterations, e.g. those
   `keep_checkpoints` writes); config and counters are the last path's. Float
-  tensors (weights, log std, observation statistics) are averaged; integer
-  ones (the statistics' counts) are the last path's. Returns its state.
+  tensors (weights, log std, observation statistics) are averaged, as
+  `WeightAverage` does during training; integer ones are the last path's.
+  Returns its state.
 
   Raises:
     ValueError: fewer than two paths, or policies whose networks or
@@ -120,13 +122,10 @@ def average_policies(paths, policy_path, **provenance):
                          "controller can be averaged")
     if set(state["actor"]) != set(last["actor"]):
       raise ValueError(f"{path!r} and {paths[-1]!r} have different actor parameters")
-  actor = {}
-  for key, value in last["actor"].items():
-    if torch.is_floating_point(value):
-      actor[key] = torch.stack([state["actor"][key] for state in states]).mean(0)
-    else:
-      actor[key] = value
-  return write_policy(policy_path, last, actor=actor, source=paths,
+  average = WeightAverage()
+  for state in states:
+    average.update(state["actor"])
+  return write_policy(policy_path, last, actor=average.averaged_state_dict(), source=paths,
                       provenance=dict(provenance,
                                       averaged_frames=[s["frames"] for s in states]))
 
