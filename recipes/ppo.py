@@ -147,9 +147,11 @@ def train(config, resume=None, recipe="ppo"):
       for target in gated_targets:
         target.gated = curriculum.gate_solid_fraction > 0
     if config.curriculum_passage_opening:  # narrows in step with the levels
-      first, last = config.passage_opening, config.curriculum_passage_opening
+      widening = (curriculum.widening  # only start_state curricula widen
+                  if config.curriculum_widening_passage_opening else 0.0)
+      opening = config.passage_opening_at(curriculum.progress, widening)
       for passage in passages:
-        passage.opening = first + curriculum.progress * (last - first)
+        passage.opening = opening
   # --curriculum-rollback-below: back to a level's best policy after a collapse
   rollback = (LevelRollback(config.curriculum_rollback_below,
                             config.curriculum_rollback_min_best,

@@ -248,6 +248,31 @@ def test_narrowing_passage_needs_a_curriculum_and_a_passage_term():
                    curriculum_passage_opening=0.1).curriculum_passage_opening == 0.1
 
 
+def test_passage_narrows_on_through_the_widening():
+  from agile_rl.objectives.config import PPOConfig
+  config = PPOConfig(reward="sync_through", curriculum="start_state",
+                     curriculum_widen_to="test", curriculum_passage_opening=0.1,
+                     curriculum_widening_passage_opening=0.08)
+  assert config.passage_opening_at(0.0) == pytest.approx(0.205)
+  assert config.passage_opening_at(0.5) == pytest.approx(0.1525)
+  assert config.passage_opening_at(1.0, 0.0) == pytest.approx(0.1)
+  assert config.passage_opening_at(1.0, 0.5) == pytest.approx(0.09)
+  assert config.passage_opening_at(1.0, 1.0) == pytest.approx(0.08)
+  without = PPOConfig(reward="sync_through", curriculum="start_state",
+                      curriculum_widen_to="test", curriculum_passage_opening=0.1)
+  assert without.passage_opening_at(1.0, 1.0) == pytest.approx(0.1)
+  with pytest.raises(ValueError, match=r"curriculum_widening_passage_opening=0.12; "
+                     r"allowed values: 0 \(off\) or \(0, curriculum_passage_opening=0.1\]"):
+    PPOConfig(reward="sync_through", curriculum="start_state", curriculum_widen_to="test",
+              curriculum_passage_opening=0.1, curriculum_widening_passage_opening=0.12)
+  with pytest.raises(ValueError, match="curriculum_passage_opening=0.0"):
+    PPOConfig(reward="sync_through", curriculum="start_state", curriculum_widen_to="test",
+              curriculum_widening_passage_opening=0.08)
+  with pytest.raises(ValueError, match="needs a widening"):
+    PPOConfig(reward="sync_through", curriculum="start_state",
+              curriculum_passage_opening=0.1, curriculum_widening_passage_opening=0.08)
+
+
 def test_patience_promotes_a_level_that_plateaus_below_the_rate():
   curriculum = StartCurriculum("train", step=0.5, promote_at=0.5, window=2,
                                min_episodes=10, settle=1, patience=4)

@@ -227,6 +227,31 @@ def test_crossings_recipe_prints_its_table():
   assert bad.returncode != 0 and "--gate-angle=120.0; allowed values: 0 to 90" in bad.stderr
 
 
+def test_passage_precision_recipe_agrees_with_the_evaluation_summary():
+  """Read from a committed 5000-episode evaluation: the |θ0| bins hold every
+  episode once, the success rate is the summary's, near misses are not-passed
+  episodes."""
+  folder = os.path.join(RECIPES, os.pardir, "results", "avg_s1_averaged_train")
+  result = recipe("passage_precision", os.path.join(folder, "evaluation.json.gz"),
+                  "--bin-width", 30)
+  assert result.returncode == 0, result.stderr[-3000:]
+  rows = [line.split("|") for line in result.stdout.splitlines()
+          if line.startswith("| ") and "–" in line.split("|")[1]]
+  assert [row[1].strip() for row in rows] == ["0–30", "30–60", "60–90", "0–90"]
+  counts = [int(row[2]) for row in rows]
+  assert sum(counts[:3]) == counts[3] == 5000
+  with open(os.path.join(folder, "summary.json")) as file:
+    summary = json.load(file)["summary"]
+  assert float(rows[3][3]) == pytest.approx(100 * summary["success"]["rate"], abs=0.05)
+  for row in rows:
+    assert int(row[6].split("(")[0]) <= int(row[5])  # near misses among the not passed
+  bad = recipe("passage_precision", "nowhere.json.gz")
+  assert bad.returncode != 0 and "nowhere.json.gz: no such file" in bad.stderr
+  bad = recipe("passage_precision", os.path.join(folder, "evaluation.json.gz"),
+               "--bin-width", 0)
+  assert bad.returncode != 0 and "--bin-width=0.0; allowed values: (0, 90]" in bad.stderr
+
+
 def test_a_loaded_policy_flies_with_its_own_controller():
   """run_episodes without controller options flies a `load_policy` policy
   with the controller it was trained with (sync_plus: no D term), not

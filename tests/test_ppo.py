@@ -138,6 +138,18 @@ def test_curriculum_narrows_the_passage_opening(tmp_path):
   assert [opening for _, opening in openings] == pytest.approx([0.12])
 
 
+def test_passage_opening_narrows_on_through_the_widening(tmp_path):
+  """--curriculum-widening-passage-opening: the opening narrows on from the
+  recipe's 0.1 m at level 1 (the train ranges) to 0.08 m at level 2 (the
+  test ranges); a run started half-way, at level 1.5, passes 0.09 m."""
+  result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "512",
+                      "--curriculum-start", "1.5",
+                      "--curriculum-widening-passage-opening", "0.08", "--logger", "csv")
+  assert result.returncode == 0, result.stderr[-3000:]
+  openings = logged_scalars(tmp_path, "ppo_sync_plus_s0", "passage_opening")
+  assert [opening for _, opening in openings] == pytest.approx([0.09])
+
+
 def test_curriculum_judges_the_levels_faster_swings(tmp_path):
   """--curriculum-judge-from 0.5 at level 0.5 (gate start angles within
   ±45°): of the episodes ended in an iteration (a young policy's crashes),

@@ -340,6 +340,13 @@ class PPOConfig:
   (`curriculum.progress`), so a passage off the centre earns less as the
   swings widen, and at 0.1 only one inside the bonus sphere's radius opens
   r_target of "sync_through". 0: passage_opening at every level."""
+  curriculum_widening_passage_opening: float = 0.0
+  """Beyond the thesis, with curriculum_widen_to: the `GatePassage` opening
+  [m] at the widening's end (level 2); from curriculum_passage_opening at
+  level 1 it narrows on with `curriculum.widening`, so that the policy aims
+  inside the bonus sphere with a margin (the averaged actors' last failures
+  cross the plane 0.10-0.14 m from the centre, docs/learning.md, 47a).
+  0: curriculum_passage_opening through the widening."""
   curriculum_promote_at: float = 0.7
   """Training success rate (over the last 10 iterations' ended episodes) that promotes."""
   curriculum_judge_from: float = 0.0
@@ -546,6 +553,16 @@ class PPOConfig:
         raise ValueError(
             "curriculum_passage_opening needs a reward with GatePassage; "
             f"allowed: {rewards_with(GatePassage)} (got reward={self.reward!r})")
+    widened = self.curriculum_widening_passage_opening
+    if widened:
+      if not 0 < widened <= (self.curriculum_passage_opening or 0):
+        raise ValueError(
+            f"curriculum_widening_passage_opening={widened!r}; allowed values: "
+            f"0 (off) or (0, curriculum_passage_opening="
+            f"{self.curriculum_passage_opening!r}] m (which must be set)")
+      if self.curriculum_widen_to == "none":
+        raise ValueError("curriculum_widening_passage_opening needs a widening "
+                         "(got curriculum_widen_to='none')")
     if self.passage_full_speed:
       if not self.passage_full_speed > 0:
         raise ValueError(f"passage_full_speed={self.passage_full_speed!r}; "
@@ -627,6 +644,20 @@ class PPOConfig:
     if until and level >= until - 1e-9:  # levels are sums of 0.1 steps
       return 0.0
     return self.action_std_min
+
+  def passage_opening_at(self, progress, widening=0.0):
+    """The `GatePassage` opening [m] at the curriculum's `progress` (0 at the
+    first level, 1 at the preset's full ranges) and `widening` (0 to 1 over
+    levels 1 to 2): passage_opening narrowing linearly to
+    curriculum_passage_opening, then to curriculum_widening_passage_opening
+    (each only if set)."""
+    opening = self.passage_opening
+    if self.curriculum_passage_opening:
+      opening += progress * (self.curriculum_passage_opening - self.passage_opening)
+      if self.curriculum_widening_passage_opening:
+        opening += widening * (self.curriculum_widening_passage_opening
+                               - self.curriculum_passage_opening)
+    return opening
 
   def kl_target_at(self, frames):
     """The adaptive schedule's KL target after `frames` env steps: kl_target,
