@@ -4,12 +4,13 @@
     python recipes/passage_precision.py results/avg_s*_averaged_train/evaluation.json.gz --bin-width 30
 
 Reads `recipes/evaluate.py`'s episode records (no simulation) and prints, per
-file and per bin of the gate's start angle |θ0|: the outcomes, the not-passed
-episodes that crossed the gate plane clear of the ring (within 0.205 m of
-its centre) but outside the 0.1 m bonus sphere (near misses), and, of the successes, the median distance from
-the ring centre where the drone crossed the plane [m], the median lead along
-the ring's sideways motion at the traversal step [m, > 0 ahead of the moving
-ring] and the median sideways velocity relative to the ring there [m/s].
+file and per bin of the gate's start angle |θ0|: the outcomes; the
+not-passed episodes that crossed the gate plane clear of the ring (within
+0.205 m of its centre) but outside the 0.1 m bonus sphere (near misses);
+and, of the successes, the median distance from the ring centre where the
+drone crossed the plane [m], the median lead along the ring's sideways
+motion at the traversal step [m, > 0 ahead of the moving ring] and the
+median sideways velocity relative to the ring there [m/s].
 A policy whose successes cross far from the centre or ahead of the ring at
 the wide swings loses its near misses there (docs/learning.md, session 47).
 """

@@ -345,7 +345,8 @@ class PPOConfig:
   [m] at the widening's end (level 2); from curriculum_passage_opening at
   level 1 it narrows on with `curriculum.widening`, so that the policy aims
   inside the bonus sphere with a margin (the averaged actors' last failures
-  cross the plane 0.10-0.14 m from the centre, docs/learning.md, 47a).
+  cross the plane 0.10-0.14 m from the centre; docs/learning.md,
+  session 47).
   0: curriculum_passage_opening through the widening."""
   curriculum_promote_at: float = 0.7
   """Training success rate (over the last 10 iterations' ended episodes) that promotes."""
