@@ -41,11 +41,6 @@ def parse_args(argv=None):
   return args
 
 
-def _values(episodes, key):
-  """A record as floats, None (never happened) as NaN."""
-  return np.array([np.nan if value is None else value for value in episodes[key]], float)
-
-
 def _median(values):
   return float(np.median(values)) if len(values) and not np.isnan(values).all() else np.nan
 
@@ -55,9 +50,10 @@ def precision_rows(episodes, bin_width=15.0):
   (keys as the printed table's columns)."""
   angle = np.degrees(np.abs(np.asarray(episodes["start_gate_angle"], float)))
   outcome = np.asarray(episodes["outcome"])
-  miss = _values(episodes, "crossing_miss")
-  lead = _values(episodes, "traversal_lead")
-  mismatch = _values(episodes, "traversal_mismatch")
+  # load_evaluation already reads "never happened" (null) as NaN
+  miss = np.asarray(episodes["crossing_miss"], float)  # m
+  lead = np.asarray(episodes["traversal_lead"], float)  # m
+  mismatch = np.asarray(episodes["traversal_mismatch"], float)  # m/s
   edges = np.arange(0.0, 90.0 + 1e-9, bin_width)
   if edges[-1] < 90.0 - 1e-9:
     edges = np.append(edges, 90.0)
