@@ -103,29 +103,35 @@ class RawBatch:
     self._batch.step(nstep=self._nstep, stage=mujoco.mjtStage.mjSTAGE_VEL)
 
 
+def batched_loops(num_envs, nthread):
+  """(b), (d) and (c) for one number of simulations and threads, warmed up:
+  (b) steps 50 times first, which calibrates its episode length for (c)."""
+  batched = CollectorLoop(BatchedGateEnv(num_envs, nthread=nthread, seed=0))
+  full = CollectorLoop(make_env(num_envs, reward="sync", nthread=nthread, seed=0))
+  start = batched.env.batch.state.copy()
+  for _ in range(50):
+    batched()
+  full()
+  raw = RawBatch(num_envs, nthread, start, batched.mean_episode_length)
+  return batched, full, raw
+
+
 def run(args):
   torch.set_num_threads(1)  # the envs' work is MuJoCo's; keep torch out of its way
   naive = ParallelEnv(args.workers, EnvCreator(ComposerGateEnv))
   naive.set_seed(0)
-  batched = BatchedGateEnv(args.num_envs, nthread=args.nthread, seed=0)
-  full = make_env(args.num_envs, reward="sync", nthread=args.nthread, seed=0)
-  loops = {"a": CollectorLoop(naive), "b": CollectorLoop(batched),
-           "d": CollectorLoop(full)}
-  start = batched.batch.state.copy()
+  loops = {"a": CollectorLoop(naive)}
   rates = {name: [] for name in ("a", "b", "c", "d")}
   try:
-    for _ in range(50):  # warm up; calibrates (b)'s episode length for (c)
-      loops["b"]()
-    loops["a"](), loops["d"]()
-    loops["c"] = RawBatch(args.num_envs, args.nthread, start,
-                          loops["b"].mean_episode_length)
+    loops["a"]()
+    loops["b"], loops["d"], loops["c"] = batched_loops(args.num_envs, args.nthread)
     for _ in range(args.rounds):
       for name, loop in loops.items():
         rates[name].append(_rate(loop, loop.steps_per_call, args.seconds))
   finally:
-    naive.close()
-    batched.close()
-    full.close()
+    for loop in loops.values():
+      if isinstance(loop, CollectorLoop):
+        loop.env.close()
   rates = {name: np.array(r) for name, r in rates.items()}
   return {
       "benchmark": "env",

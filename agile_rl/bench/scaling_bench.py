@@ -13,7 +13,7 @@ machine hits all of them; figures are medians over rounds.
 Derived, per thread count and pair of successive sizes n1 < n2: the cost of
 doubling the simulations, (t(n2) / t(n1)) ** (1 / log2(n2 / n1)) with t the
 wall time of one step of all simulations (2.0: cost linear in simulations;
-the issue's bound is 2.1 past 256); per size, the speed-up of the most
+the performance target: at most 2.1 past 256); per size, the speed-up of the most
 threads over one.
 """
 
@@ -24,8 +24,8 @@ import numpy as np
 import torch
 from torchrl.envs import EnvCreator, ParallelEnv
 
-from agile_rl.bench.env_bench import CollectorLoop, RawBatch, _rate
-from agile_rl.envs import BatchedGateEnv, ComposerGateEnv, make_env
+from agile_rl.bench.env_bench import CollectorLoop, _rate, batched_loops
+from agile_rl.envs import ComposerGateEnv
 
 KINDS = ("batched", "make_env", "raw")
 
@@ -58,18 +58,6 @@ def check_arguments(args):
                      "rounds >= 1, seconds > 0")
 
 
-def _build(num_envs, nthread):
-  """The three loops of one (simulations, threads) pair."""
-  batched = CollectorLoop(BatchedGateEnv(num_envs, nthread=nthread, seed=0))
-  full = CollectorLoop(make_env(num_envs, reward="sync", nthread=nthread, seed=0))
-  start = batched.env.batch.state.copy()
-  for _ in range(50):  # warm up; calibrates the episode length for the raw batch
-    batched()
-  full()
-  raw = RawBatch(num_envs, nthread, start, batched.mean_episode_length)
-  return {"batched": batched, "make_env": full, "raw": raw}
-
-
 def run(args):
   check_arguments(args)
   torch.set_num_threads(1)  # the envs' work is MuJoCo's; keep torch out of its way
@@ -81,7 +69,7 @@ def run(args):
       naive[workers] = CollectorLoop(env)
     for nthread in args.nthread:
       for num_envs in args.num_envs:
-        for kind, loop in _build(num_envs, nthread).items():
+        for kind, loop in zip(KINDS, batched_loops(num_envs, nthread)):
           loops[kind, num_envs, nthread] = loop
     rates = {key: [] for key in [*loops, *naive]}
     for _ in range(args.rounds):
