@@ -152,6 +152,13 @@ def train(config, resume=None, recipe="ppo"):
       opening = config.passage_opening_at(curriculum.progress, widening)
       for passage in passages:
         passage.opening = opening
+  def apply_late_passage_opening(frames):
+    # --late-passage-opening: a margin inside the bonus sphere for the
+    # budget's last share (after apply_curriculum, which it overrides)
+    opening = config.late_passage_opening_at(frames)
+    if opening is not None:
+      for passage in passages:
+        passage.opening = opening
   # --curriculum-rollback-below: back to a level's best policy after a collapse
   rollback = (LevelRollback(config.curriculum_rollback_below,
                             config.curriculum_rollback_min_best,
@@ -312,6 +319,7 @@ def train(config, resume=None, recipe="ppo"):
     return config.full_ranges_batches if joined else 1
   def passed_multiple(n, joined):  # of n collected batches, in this update
     return iteration // n > (iteration - joined) // n
+  apply_late_passage_opening(frames)  # a resume inside its share, or a share of 1
   pending = []  # collected batches not yet trained on
   start = time.perf_counter()
   try:
@@ -319,6 +327,7 @@ def train(config, resume=None, recipe="ppo"):
       iteration += 1
       frames += batch.numel()
       last = frames >= config.total_frames
+      apply_late_passage_opening(frames)  # for the batches collected from here on
       pending.append(batch)
       if len(pending) < batches_per_update() and not (last or stop["requested"]):
         continue  # the same policy collects the next stretch of time
@@ -461,6 +470,7 @@ def train(config, resume=None, recipe="ppo"):
           values["train/success_rate_solid_gate"] = judged_success.float().mean().item()
         if curriculum.update(judged_success.sum(), judged.sum(), batches=joined):
           apply_curriculum()
+          apply_late_passage_opening(frames)
         if rollback is not None and not curriculum.done:
           kept = rollback.observe(
               curriculum.level, curriculum.window_rate, curriculum.window_full,

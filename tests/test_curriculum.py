@@ -273,6 +273,26 @@ def test_passage_narrows_on_through_the_widening():
               curriculum_passage_opening=0.1, curriculum_widening_passage_opening=0.08)
 
 
+def test_late_passage_opening_holds_over_the_budgets_last_share():
+  from agile_rl.objectives.config import PPOConfig
+  config = PPOConfig(reward="sync_through", total_frames=1000, late_passage_opening=0.08)
+  assert config.late_passage_opening_at(0) is None
+  assert config.late_passage_opening_at(799) is None
+  assert config.late_passage_opening_at(800) == pytest.approx(0.08)  # last 0.2
+  assert config.late_passage_opening_at(1000) == pytest.approx(0.08)
+  assert PPOConfig(reward="sync_through", total_frames=1000).late_passage_opening_at(1000) is None
+  half = PPOConfig(reward="sync_through", total_frames=1000, late_passage_opening=0.08,
+                   late_passage_opening_last=0.5)
+  assert half.late_passage_opening_at(499) is None
+  assert half.late_passage_opening_at(500) == pytest.approx(0.08)
+  with pytest.raises(ValueError, match=r"late_passage_opening=-0.1; allowed values: 0 \(off\) or > 0 m"):
+    PPOConfig(reward="sync_through", late_passage_opening=-0.1)
+  with pytest.raises(ValueError, match=r"late_passage_opening_last=0; allowed values: \(0, 1\]"):
+    PPOConfig(reward="sync_through", late_passage_opening=0.08, late_passage_opening_last=0)
+  with pytest.raises(ValueError, match="late_passage_opening needs a reward with GatePassage"):
+    PPOConfig(reward="sync", late_passage_opening=0.08)
+
+
 def test_patience_promotes_a_level_that_plateaus_below_the_rate():
   curriculum = StartCurriculum("train", step=0.5, promote_at=0.5, window=2,
                                min_episodes=10, settle=1, patience=4)

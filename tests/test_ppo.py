@@ -150,6 +150,20 @@ def test_passage_opening_narrows_on_through_the_widening(tmp_path):
   assert [opening for _, opening in openings] == pytest.approx([0.09])
 
 
+def test_late_passage_opening_narrows_the_last_share(tmp_path):
+  """--late-passage-opening 0.08 over the last half of four 512-step
+  iterations (an update each), at level 1 (the curriculum's 0.1 m): the opening is 0.08 m for
+  the batches collected after the second iteration, whose end starts the
+  share, and stays so (the log reads the opening in force for the next batch)."""
+  result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "2048",
+                      "--curriculum-start", "1.0", "--late-passage-opening", "0.08",
+                      "--late-passage-opening-last", "0.5", "--full-ranges-batches", "1",
+                      "--logger", "csv")
+  assert result.returncode == 0, result.stderr[-3000:]
+  openings = logged_scalars(tmp_path, "ppo_sync_plus_s0", "passage_opening")
+  assert [opening for _, opening in openings] == pytest.approx([0.1, 0.08, 0.08, 0.08])
+
+
 def test_curriculum_judges_the_levels_faster_swings(tmp_path):
   """--curriculum-judge-from 0.5 at level 0.5 (gate start angles within
   ±45°): of the episodes ended in an iteration (a young policy's crashes),

@@ -348,6 +348,17 @@ class PPOConfig:
   cross the plane 0.10-0.14 m from the centre; docs/learning.md,
   session 47).
   0: curriculum_passage_opening through the widening."""
+  late_passage_opening: float = 0.0
+  """Beyond the thesis: the `GatePassage` opening [m] over the budget's last
+  share, late_passage_opening_last, whatever the curriculum's level: a
+  margin inside the evaluation's 0.1 m sphere while the actors that
+  average_actor_last averages are trained. As a late fine-tune from a
+  level-2 state it raised seed 2's averaged actor from 95.94 to 97.72 %
+  and left seed 1's at 99.40 against 99.18 % (docs/learning.md, runs
+  48b-49b). 0: off."""
+  late_passage_opening_last: float = 0.2
+  """The share of the budget (total_frames), at its end, over which
+  late_passage_opening applies, in (0, 1]; 0.2: average_actor_last's."""
   curriculum_promote_at: float = 0.7
   """Training success rate (over the last 10 iterations' ended episodes) that promotes."""
   curriculum_judge_from: float = 0.0
@@ -564,6 +575,17 @@ class PPOConfig:
       if self.curriculum_widen_to == "none":
         raise ValueError("curriculum_widening_passage_opening needs a widening "
                          "(got curriculum_widen_to='none')")
+    if self.late_passage_opening:
+      if not self.late_passage_opening > 0:
+        raise ValueError(f"late_passage_opening={self.late_passage_opening!r}; "
+                         "allowed values: 0 (off) or > 0 m")
+      if not 0 < self.late_passage_opening_last <= 1:
+        raise ValueError(f"late_passage_opening_last={self.late_passage_opening_last!r}; "
+                         "allowed values: (0, 1]")
+      if GatePassage not in REWARDS[self.reward]:
+        raise ValueError(
+            "late_passage_opening needs a reward with GatePassage; "
+            f"allowed: {rewards_with(GatePassage)} (got reward={self.reward!r})")
     if self.passage_full_speed:
       if not self.passage_full_speed > 0:
         raise ValueError(f"passage_full_speed={self.passage_full_speed!r}; "
@@ -683,6 +705,15 @@ class PPOConfig:
     elif kl < kl_target / 2:
       lr = min(lr * 1.5, LR_MAX)
     return max(lr, self.lr_min)  # also a floor raised on --resume
+
+  def late_passage_opening_at(self, frames):
+    """The `GatePassage` opening [m] that late_passage_opening sets for the
+    batches collected after `frames` env steps, or None before its share of
+    the budget (and when it is off)."""
+    if (self.late_passage_opening
+        and frames >= (1 - self.late_passage_opening_last) * self.total_frames):
+      return self.late_passage_opening
+    return None
 
   def averages_actor_at(self, frames):
     """Whether the update after `frames` env steps is one of those that
