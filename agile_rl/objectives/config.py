@@ -433,6 +433,10 @@ class PPOConfig:
     from agile_rl.objectives.networks import DISTRIBUTIONS, HIDDEN_DTYPES
     def rewards_with(term):  # the reward names whose terms include `term`
       return ', '.join(repr(name) for name, terms in REWARDS.items() if term in terms)
+    def check_reward_has(term, option):  # `option` needs a reward with `term`
+      if term not in REWARDS[self.reward]:
+        raise ValueError(f"{option} needs a reward with {term.__name__}; "
+                         f"allowed: {rewards_with(term)} (got reward={self.reward!r})")
     choices = {"reward": tuple(REWARDS), "ranges": tuple(RANGES),
                "distribution": DISTRIBUTIONS, "logger": ("wandb", "csv"),
                "curriculum": ("none", "gate_angle", "start_state"),
@@ -561,10 +565,7 @@ class PPOConfig:
       if self.curriculum == "none":
         raise ValueError("curriculum_passage_opening needs a curriculum "
                          "(got curriculum='none')")
-      if GatePassage not in REWARDS[self.reward]:
-        raise ValueError(
-            "curriculum_passage_opening needs a reward with GatePassage; "
-            f"allowed: {rewards_with(GatePassage)} (got reward={self.reward!r})")
+      check_reward_has(GatePassage, "curriculum_passage_opening")
     widened = self.curriculum_widening_passage_opening
     if widened:
       if not 0 < widened <= (self.curriculum_passage_opening or 0):
@@ -582,18 +583,12 @@ class PPOConfig:
       if not 0 < self.late_passage_opening_last <= 1:
         raise ValueError(f"late_passage_opening_last={self.late_passage_opening_last!r}; "
                          "allowed values: (0, 1]")
-      if GatePassage not in REWARDS[self.reward]:
-        raise ValueError(
-            "late_passage_opening needs a reward with GatePassage; "
-            f"allowed: {rewards_with(GatePassage)} (got reward={self.reward!r})")
+      check_reward_has(GatePassage, "late_passage_opening")
     if self.passage_full_speed:
       if not self.passage_full_speed > 0:
         raise ValueError(f"passage_full_speed={self.passage_full_speed!r}; "
                          "allowed values: 0 (off) or > 0 m/s")
-      if GatePassage not in REWARDS[self.reward]:
-        raise ValueError(
-            "passage_full_speed needs a reward with GatePassage; "
-            f"allowed: {rewards_with(GatePassage)} (got reward={self.reward!r})")
+      check_reward_has(GatePassage, "passage_full_speed")
     check_sync_before_passage(self.sync_before_passage)
     if (self.sync_before_passage != 1.0
         and SyncHeldAfterPassage not in REWARDS[self.reward]):
