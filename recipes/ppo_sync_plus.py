@@ -29,6 +29,14 @@ with these changes, each measured in docs/learning.md (runs 2b-6b):
   r_target only inside the 0.1 m the thesis's traversal asks for (run 7a:
   81 % success on the train ranges against 6b's 43 %; the same opening from
   the first level, run 5d, never left it);
+- a margin inside the bonus sphere over the budget's last fifth
+  (`--late-passage-opening 0.08`): `GatePassage` pays passages within
+  0.08 m of the ring centre from 52.4 M env steps on, whatever the level,
+  over the steps whose actors averaged.pt averages; each seed against its
+  control from the same state (the averaged actor, train ranges, 5000
+  episodes): seed 2 97.72 % against 95.94 % (runs 48c, 48b), seed 1 99.40
+  against 99.18 % (49b, 49a), seed 0 81.16 against 78.14 % (49d, 49e), no
+  loss on the test ranges (since session 50);
 - the rate loop as fast as the thesis's (`--rate-d-gains 0 0 0`): time
   constants 0.04 s roll and pitch instead of SPEC's D = 1's 0.08 s; its
   policies fly with this controller (`agile_rl.controller_options`);
@@ -173,7 +181,8 @@ after 20c (since session 20), the widening to the test ranges after 21d
 (since session 21), the lifted floor and the 65.5 M budget after 30b and
 31b (since session 31), the per-minibatch rate after 32a and 32b-33a
 (session 33), the bounds loss with the per-update rate after 35a and 36a
-(since session 34); the first three are not ablated one by
+(since session 34), the late margin after 48b-49e (since session 50);
+the first three are not ablated one by
 one, and the last five were measured with the fast loop only.
 
 The recipe also writes averaged.pt, the mean actor of the budget's last
@@ -198,7 +207,8 @@ DEFAULTS = dict(
     actor_hidden=(128, 128), critic_hidden=(128, 128), mirror_symmetric=True,
     full_ranges_batches=2, curriculum_widen_to="test",
     action_std_min=0.1, action_std_min_until_level=2.0, total_frames=65_536_000,
-    lr_adapt_every="update", bounds_loss_coeff=1.0, average_actor_last=0.2)
+    lr_adapt_every="update", bounds_loss_coeff=1.0, average_actor_last=0.2,
+    late_passage_opening=0.08)
 
 if __name__ == "__main__":
   main("ppo_sync_plus", **DEFAULTS)

@@ -97,7 +97,8 @@ def test_sync_plus_recipe_runs_its_curriculum(tmp_path):
   with its levels (0.205 m at the first), the level judged by its faster
   half, fixed scales, separate clipping,
   the privileged critic, value normalisation and the mirror-symmetric
-  networks, all logged and checkpointed."""
+  networks, and the late margin over the budget's last fifth, all logged
+  and checkpointed."""
   result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "1024")
   assert result.returncode == 0, result.stderr[-3000:]
   state = load_checkpoint(os.path.join(tmp_path, "ppo_sync_plus_s0", "checkpoint.pt"))
@@ -117,8 +118,11 @@ def test_sync_plus_recipe_runs_its_curriculum(tmp_path):
   scalars = os.path.join(tmp_path, "ppo_sync_plus_s0", "scalars", "train")
   with open(os.path.join(scalars, "curriculum_gate_collides.csv")) as file:
     assert [line.split(",")[1].strip() for line in file] == ["0.0", "0.0"]
+  # the opening for the next batch: after the second (1024 >= 0.8 x 1024
+  # frames) the budget's last fifth has begun, so the late margin's 0.08 m
+  assert state["config"]["late_passage_opening"] == 0.08
   with open(os.path.join(scalars, "passage_opening.csv")) as file:
-    assert [float(line.split(",")[1]) for line in file] == pytest.approx([0.205] * 2)
+    assert [float(line.split(",")[1]) for line in file] == pytest.approx([0.205, 0.08])
   for name in ("reward_progress", "reward_passage", "reward_target_after_passage",
                "reward_sync_held_after_passage", "grad_norm_actor", "grad_norm_critic"):
     assert os.path.isfile(os.path.join(scalars, f"{name}.csv"))
@@ -129,10 +133,11 @@ def test_sync_plus_recipe_runs_its_curriculum(tmp_path):
 def test_curriculum_narrows_the_passage_opening(tmp_path):
   """The passage's opening follows the curriculum's progress: 0.205 m at the
   first level (the test above), --curriculum-passage-opening at the last (a
-  run started there: a tiny run ends no episode that could promote it)."""
+  run started there: a tiny run ends no episode that could promote it;
+  without the late margin, whose share the run's one batch ends in)."""
   result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "512",
                       "--curriculum-start", "1.0", "--curriculum-passage-opening",
-                      "0.12", "--logger", "csv")
+                      "0.12", "--late-passage-opening", "0", "--logger", "csv")
   assert result.returncode == 0, result.stderr[-3000:]
   openings = logged_scalars(tmp_path, "ppo_sync_plus_s0", "passage_opening")
   assert [opening for _, opening in openings] == pytest.approx([0.12])
@@ -141,10 +146,12 @@ def test_curriculum_narrows_the_passage_opening(tmp_path):
 def test_passage_opening_narrows_on_through_the_widening(tmp_path):
   """--curriculum-widening-passage-opening: the opening narrows on from the
   recipe's 0.1 m at level 1 (the train ranges) to 0.08 m at level 2 (the
-  test ranges); a run started half-way, at level 1.5, passes 0.09 m."""
+  test ranges); a run started half-way, at level 1.5, passes 0.09 m
+  (without the late margin, as above)."""
   result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "512",
                       "--curriculum-start", "1.5",
-                      "--curriculum-widening-passage-opening", "0.08", "--logger", "csv")
+                      "--curriculum-widening-passage-opening", "0.08",
+                      "--late-passage-opening", "0", "--logger", "csv")
   assert result.returncode == 0, result.stderr[-3000:]
   openings = logged_scalars(tmp_path, "ppo_sync_plus_s0", "passage_opening")
   assert [opening for _, opening in openings] == pytest.approx([0.09])
