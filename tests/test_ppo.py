@@ -533,11 +533,14 @@ def test_full_ranges_batches_after_frames_join_them_at_a_stalled_level(tmp_path)
 def test_widening_to_the_test_ranges_runs_beyond_the_full_train_ranges(tmp_path):
   """--curriculum-widen-to test: past level 1 (the train ranges, where the
   batches are joined) the levels go on to 2, the test ranges, promoted here
-  by the patience (600 steps: two batches, one joined update)."""
+  by the patience (600 steps: two batches, one joined update); the opening
+  stays the last level's (without the late margin, which a run this short
+  would reach)."""
   result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "4096",
                       "--curriculum-start", "1.0", "--curriculum-step", "0.5",
                       "--curriculum-patience-frames", "600",
-                      "--curriculum-widen-to", "test", "--logger", "csv")
+                      "--curriculum-widen-to", "test", "--late-passage-opening", "0",
+                      "--logger", "csv")
   assert result.returncode == 0, result.stderr[-3000:]
   levels = logged_scalars(tmp_path, "ppo_sync_plus_s0", "curriculum_level")
   assert [frames for frames, _ in levels] == [1024, 2048, 3072, 4096]  # joined
