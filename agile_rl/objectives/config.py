@@ -513,11 +513,7 @@ class PPOConfig:
         raise ValueError("curriculum_ghost_target=True needs a ghost gate: "
                          "curriculum_ghost_gate=True or "
                          "curriculum_ghost_widening=True")
-      if TargetAfterPassage not in REWARDS[self.reward]:
-        raise ValueError("curriculum_ghost_target=True needs a reward with "
-                         f"TargetAfterPassage; allowed: "
-                         f"{rewards_with(TargetAfterPassage)} "
-                         f"(got reward={self.reward!r})")
+      check_reward_has(TargetAfterPassage, "curriculum_ghost_target=True")
     if not 0 <= self.curriculum_demote_at < self.curriculum_promote_at:
       raise ValueError(f"curriculum_demote_at={self.curriculum_demote_at!r}; "
                        f"allowed values: [0, curriculum_promote_at="
@@ -590,12 +586,9 @@ class PPOConfig:
                          "allowed values: 0 (off) or > 0 m/s")
       check_reward_has(GatePassage, "passage_full_speed")
     check_sync_before_passage(self.sync_before_passage)
-    if (self.sync_before_passage != 1.0
-        and SyncHeldAfterPassage not in REWARDS[self.reward]):
-      raise ValueError(
-          f"sync_before_passage={self.sync_before_passage!r} needs a reward with "
-          f"SyncHeldAfterPassage; allowed: {rewards_with(SyncHeldAfterPassage)} "
-          f"(got reward={self.reward!r})")
+    if self.sync_before_passage != 1.0:
+      check_reward_has(SyncHeldAfterPassage,
+                       f"sync_before_passage={self.sync_before_passage!r}")
     if not self.yaw_rate_max >= 0:
       raise ValueError(f"yaw_rate_max={self.yaw_rate_max!r}; allowed values: "
                        ">= 0 rad/s (0 holds the heading)")
