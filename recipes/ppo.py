@@ -139,7 +139,12 @@ def train(config, resume=None, recipe="ppo"):
     return ranges
   action_head = None  # made with the networks below, at the first level's floor
   def apply_curriculum():
-    env.base_env.set_ranges(training_ranges(curriculum.ranges))
+    # --widened-train-share: part of the simulations back on the train
+    # ranges once the rest has widened all the way
+    narrow_share = config.widened_train_share if curriculum.done else 0.0
+    env.base_env.set_ranges(training_ranges(curriculum.ranges),
+                            training_ranges(config.ranges) if narrow_share else None,
+                            narrow_share)
     if action_head is not None:  # --action-std-min-until-level
       action_head.std_min = config.action_std_min_at(curriculum.level)
     env.base_env.set_gate_solid_fraction(curriculum.gate_solid_fraction)
@@ -489,6 +494,8 @@ def train(config, resume=None, recipe="ppo"):
         values["train/curriculum_gate_angle"] = curriculum.gate_angle_bound
         values["train/curriculum_gate_collides"] = float(curriculum.gate_collides)
         values["train/curriculum_gate_solid_fraction"] = curriculum.gate_solid_fraction
+        if config.widened_train_share:  # 0 until the widening is done
+          values["train/train_ranges_share"] = env.base_env.narrow_share
         if passages:
           values["train/passage_opening"] = passages[0].opening
       if config.close_start_share:  # what the env draws from, 0 until in use

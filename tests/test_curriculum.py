@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from agile_rl.envs import BatchedGateEnv
-from agile_rl.envs.initial_state import RANGES
+from agile_rl.envs.initial_state import DRONE_NOMINAL_POSITION, RANGES
 from agile_rl.objectives.curriculum import GateAngleCurriculum, StartCurriculum
 
 
@@ -93,6 +93,34 @@ def test_env_starts_on_the_gate_axis_at_the_first_level():
   position = start["drone", "position"].numpy()
   np.testing.assert_allclose(position[:, 1:], [[0.0, 3.0]] * 32, atol=1e-6)
   assert position[:, 0].min() < -1.0 and position[:, 0].max() > 0.0
+  env.close()
+
+
+def test_narrow_share_of_the_simulations_starts_from_the_narrow_ranges():
+  """set_ranges(test, narrow_ranges=train, narrow_share=0.5): the first half
+  of the simulations start inside the train ranges, each from the uniforms
+  its own random state draws, so with share 0 the draws are those of before."""
+  def starts(**narrow):
+    env = BatchedGateEnv(64, ranges="train", training=True, seed=3)
+    env.set_ranges("test", **narrow)
+    position = env.reset()["drone", "position"].numpy().copy()
+    env.close()
+    return position
+  wide, mixed = starts(), starts(narrow_ranges="train", narrow_share=0.5)
+  test, train = RANGES["test"], RANGES["train"]
+  # the uniforms behind the wide starts, mapped onto the train ranges
+  unit = ((wide - DRONE_NOMINAL_POSITION - test.drone_low)
+          / (test.drone_high - test.drone_low))
+  expected = (DRONE_NOMINAL_POSITION + train.drone_low
+              + unit * (train.drone_high - train.drone_low))
+  np.testing.assert_allclose(mixed[:32], expected[:32], atol=1e-5)
+  np.testing.assert_array_equal(mixed[32:], wide[32:])
+  np.testing.assert_array_equal(starts(narrow_ranges="train", narrow_share=0.0), wide)
+  env = BatchedGateEnv(4, ranges="train", training=True, seed=3)
+  with pytest.raises(ValueError, match=r"narrow_share=1.5; allowed values: \[0, 1\]"):
+    env.set_ranges("test", narrow_ranges="train", narrow_share=1.5)
+  with pytest.raises(ValueError, match="needs narrow_ranges"):
+    env.set_ranges("test", narrow_share=0.5)
   env.close()
 
 

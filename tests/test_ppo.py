@@ -549,6 +549,28 @@ def test_widening_to_the_test_ranges_runs_beyond_the_full_train_ranges(tmp_path)
   assert [value for _, value in opening] == pytest.approx([0.1] * 4)  # last from level 1
 
 
+def test_widened_train_share_comes_with_the_widenings_end(tmp_path):
+  """--widened-train-share: at level 2 (the test ranges), not before, the
+  env draws that share of its simulations' starts from the train ranges
+  (what the env holds is logged)."""
+  result = run_recipe("ppo_sync_plus", tmp_path, "--total-frames", "4096",
+                      "--curriculum-start", "1.0", "--curriculum-step", "0.5",
+                      "--curriculum-patience-frames", "600",
+                      "--widened-train-share", "0.5", "--logger", "csv")
+  assert result.returncode == 0, result.stderr[-3000:]
+  levels = logged_scalars(tmp_path, "ppo_sync_plus_s0", "curriculum_level")
+  shares = logged_scalars(tmp_path, "ppo_sync_plus_s0", "train_ranges_share")
+  assert [frames for frames, _ in shares] == [frames for frames, _ in levels]
+  assert [level for _, level in levels] == pytest.approx([1.5, 2.0, 2.0, 2.0])
+  assert [share for _, share in shares] == pytest.approx([0.0, 0.5, 0.5, 0.5])
+  result = run_recipe("ppo_sync_plus", tmp_path, "--widened-train-share", "1")
+  assert result.returncode == 2
+  assert "widened_train_share=1.0; allowed values: [0, 1)" in result.stderr
+  result = run_recipe("ppo_sync_plus", tmp_path, "--widened-train-share", "0.5",
+                      "--curriculum-widen-to", "none")
+  assert result.returncode == 2 and "needs a widening" in result.stderr
+
+
 def test_close_starts_come_with_the_full_ranges(tmp_path):
   """--close-start-share: the env draws its share of starts near the gate
   from level 1 on, not before (what the env's ranges hold is logged)."""

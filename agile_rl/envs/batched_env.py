@@ -17,7 +17,7 @@ from tensordict import TensorDict
 from torchrl.envs import EnvBase
 
 from agile_rl.envs import termination
-from agile_rl.envs.initial_state import draw_start_states
+from agile_rl.envs.initial_state import draw_start_states, start_ranges
 from agile_rl.envs.crazyflie import MAX_ROTOR_THRUST
 from agile_rl.envs.raw_keys import (CONTACT_SENSOR, RAW_KEYS, UNITS,
                                     checked_action, make_specs, rotor_thrusts)
@@ -126,6 +126,7 @@ class BatchedGateEnv(EnvBase):
     self._sensordata = self._batch.bind("sensordata")
     self._step_count = np.zeros(num_envs, dtype=np.int64)
     self._kept_gate_angle = np.full(num_envs, np.nan)
+    self._narrow_ranges, self._narrow_count = None, 0  # set_ranges
     self._resumed_clocks = None  # (clocks, staggered) for the next full reset
     self._warning_count = self._divergence_warnings()
     self._set_seed(seed)
@@ -176,9 +177,16 @@ class BatchedGateEnv(EnvBase):
 
   def _draw_start_states(self, ids):
     keep = self.task.training
-    positions, angles = draw_start_states(
-        [self._random_states[i] for i in ids], self.task.ranges,
-        self._kept_gate_angle[ids] if keep else None)
+    ids = np.asarray(ids)
+    positions, angles = np.empty((len(ids), 3)), np.empty(len(ids))
+    # the first narrow_share of the simulations draw from the narrow ranges;
+    # each simulation's own random state draws the same uniforms either way
+    narrow = ids < self._narrow_count
+    for part, ranges in ((~narrow, self.task.ranges), (narrow, self._narrow_ranges)):
+      if part.any():
+        positions[part], angles[part] = draw_start_states(
+            [self._random_states[i] for i in ids[part]], ranges,
+            self._kept_gate_angle[ids[part]] if keep else None)
     if keep:
       self._kept_gate_angle[ids] = angles
     return positions, angles
@@ -230,12 +238,29 @@ class BatchedGateEnv(EnvBase):
       self._resumed_clocks = (state["clocks"].numpy().copy(),
                               state["clocks_staggered"].numpy().copy())
 
-  def set_ranges(self, ranges):
+  def set_ranges(self, ranges, narrow_ranges=None, narrow_share=0.0):
     """Draws later episodes from `ranges` ("train", "test" or a `StartRanges`).
     In the two-stage training scheme every simulation forgets its kept gate
-    angle and draws a new one at its next reset; running episodes go on."""
+    angle and draws a new one at its next reset; running episodes go on.
+
+    narrow_ranges, narrow_share: the first round(narrow_share x num_envs)
+    simulations draw from narrow_ranges instead (beyond the thesis: part of
+    the training kept on the train ranges once the rest has widened to the
+    test ranges); narrow_share in [0, 1], 0: none."""
+    if not 0 <= narrow_share <= 1:
+      raise ValueError(f"narrow_share={narrow_share!r}; allowed values: [0, 1]")
+    if narrow_share and narrow_ranges is None:
+      raise ValueError(f"narrow_share={narrow_share!r} needs narrow_ranges "
+                       "(\"train\", \"test\" or a StartRanges); got None")
     self.task.ranges = ranges
+    self._narrow_ranges = None if narrow_ranges is None else start_ranges(narrow_ranges)
+    self._narrow_count = int(round(narrow_share * self.num_envs))
     self._kept_gate_angle[:] = np.nan
+
+  @property
+  def narrow_share(self):
+    """The share of the simulations that draw from `set_ranges`'s narrow_ranges."""
+    return self._narrow_count / self.num_envs
 
   @property
   def gate_collides(self):

@@ -348,6 +348,17 @@ class PPOConfig:
   cross the plane 0.10-0.14 m from the centre; docs/learning.md,
   session 47).
   0: curriculum_passage_opening through the widening."""
+  widened_train_share: float = 0.0
+  """Beyond the thesis, with curriculum_widen_to: once the starts have
+  widened all the way (the curriculum's last level), this share of the
+  simulations, in [0, 1), keeps drawing its starts from `ranges` (the train
+  preset), the rest from curriculum_widen_to's. Without it the train ranges
+  are a sub-box of the test ranges with 18 % of their volume, so the
+  training that follows the widening spends most of its episodes outside
+  the ranges the periodic evaluation and the train goal measure (run 51a:
+  its best checkpoint, 42.6 M, 98.90 % on the train ranges and 83.58 % on
+  the test ranges; the final one 96.98 and 89.86 %). The training success
+  rate is that of the mixture. 0: off."""
   late_passage_opening: float = 0.0
   """Beyond the thesis: the `GatePassage` opening [m] over the budget's last
   share, late_passage_opening_last, whatever the curriculum's level: a
@@ -572,6 +583,13 @@ class PPOConfig:
       if self.curriculum_widen_to == "none":
         raise ValueError("curriculum_widening_passage_opening needs a widening "
                          "(got curriculum_widen_to='none')")
+    if self.widened_train_share:
+      if not 0 < self.widened_train_share < 1:
+        raise ValueError(f"widened_train_share={self.widened_train_share!r}; "
+                         "allowed values: [0, 1) (0: off)")
+      if self.curriculum_widen_to == "none":
+        raise ValueError(f"widened_train_share={self.widened_train_share!r} "
+                         "needs a widening (got curriculum_widen_to='none')")
     if self.late_passage_opening:
       if not self.late_passage_opening > 0:
         raise ValueError(f"late_passage_opening={self.late_passage_opening!r}; "
