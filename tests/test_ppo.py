@@ -549,6 +549,15 @@ def test_widening_to_the_test_ranges_runs_beyond_the_full_train_ranges(tmp_path)
   assert [value for _, value in opening] == pytest.approx([0.1] * 4)  # last from level 1
 
 
+def levels_and_shares(tmp_path, share_name):
+  """A ppo_sync_plus run's logged curriculum levels and `train/<share_name>`,
+  values only, after checking that both were logged at the same steps."""
+  levels = logged_scalars(tmp_path, "ppo_sync_plus_s0", "curriculum_level")
+  shares = logged_scalars(tmp_path, "ppo_sync_plus_s0", share_name)
+  assert [frames for frames, _ in shares] == [frames for frames, _ in levels]
+  return [level for _, level in levels], [share for _, share in shares]
+
+
 def test_widened_train_share_comes_with_the_widenings_end(tmp_path):
   """--widened-train-share: at level 2 (the test ranges), not before, the
   env draws that share of its simulations' starts from the train ranges
@@ -558,11 +567,9 @@ def test_widened_train_share_comes_with_the_widenings_end(tmp_path):
                       "--curriculum-patience-frames", "600",
                       "--widened-train-share", "0.5", "--logger", "csv")
   assert result.returncode == 0, result.stderr[-3000:]
-  levels = logged_scalars(tmp_path, "ppo_sync_plus_s0", "curriculum_level")
-  shares = logged_scalars(tmp_path, "ppo_sync_plus_s0", "train_ranges_share")
-  assert [frames for frames, _ in shares] == [frames for frames, _ in levels]
-  assert [level for _, level in levels] == pytest.approx([1.5, 2.0, 2.0, 2.0])
-  assert [share for _, share in shares] == pytest.approx([0.0, 0.5, 0.5, 0.5])
+  levels, shares = levels_and_shares(tmp_path, "train_ranges_share")
+  assert levels == pytest.approx([1.5, 2.0, 2.0, 2.0])
+  assert shares == pytest.approx([0.0, 0.5, 0.5, 0.5])
   result = run_recipe("ppo_sync_plus", tmp_path, "--widened-train-share", "1")
   assert result.returncode == 2
   assert "widened_train_share=1.0; allowed values: [0, 1)" in result.stderr
@@ -579,11 +586,9 @@ def test_close_starts_come_with_the_full_ranges(tmp_path):
                       "--curriculum-widen-to", "none", "--close-start-share", "0.5",
                       "--logger", "csv")
   assert result.returncode == 0, result.stderr[-3000:]
-  levels = logged_scalars(tmp_path, "ppo_sync_plus_s0", "curriculum_level")
-  shares = logged_scalars(tmp_path, "ppo_sync_plus_s0", "close_start_share")
-  assert [frames for frames, _ in shares] == [frames for frames, _ in levels]
-  assert [level for _, level in levels] == pytest.approx([0.9, 1.0, 1.0, 1.0])
-  assert [share for _, share in shares] == pytest.approx([0.0, 0.5, 0.5, 0.5])
+  levels, shares = levels_and_shares(tmp_path, "close_start_share")
+  assert levels == pytest.approx([0.9, 1.0, 1.0, 1.0])
+  assert shares == pytest.approx([0.0, 0.5, 0.5, 0.5])
   result = run_recipe("ppo_sync_plus", tmp_path, "--close-start-share", "1")
   assert result.returncode == 2
   assert "close_start_share=1.0; allowed values: [0, 1)" in result.stderr
