@@ -72,6 +72,7 @@ def level_env(config, level, ranges, sims, seed):
                  rate_loop=config.rate_loop, rate_d_gains=config.rate_d_gains,
                  yaw_rate_max=config.yaw_rate_max, passage_opening=config.passage_opening,
                  passage_full_speed=config.passage_full_speed,
+                 passage_max_speed=config.passage_max_speed,
                  sync_before_passage=config.sync_before_passage, ranges=config.ranges,
                  seed=seed, training=False,
                  hide_gate_after_passage=config.hide_gate_after_passage)

@@ -121,6 +121,7 @@ def train(config, resume=None, recipe="ppo"):
                  yaw_rate_max=config.yaw_rate_max,
                  passage_opening=config.passage_opening,
                  passage_full_speed=config.passage_full_speed,
+                 passage_max_speed=config.passage_max_speed,
                  sync_before_passage=config.sync_before_passage,
                  ranges=config.ranges, seed=config.seed,
                  staggered_start=config.staggered_start,

@@ -339,6 +339,39 @@ def test_passage_full_speed_pays_a_slow_crossing_in_proportion(speeds, share):
       state([2.01, 0.0, 3.0])).item() == pytest.approx(100.0)
 
 
+@pytest.mark.parametrize("full_speed, speeds, share", [
+    (0.0, (4.0, 4.0), 1.0), (0.0, (5.0, 5.0), 1.0), (0.0, (7.0, 8.0), 0.5),
+    (0.0, (10.0, 12.0), 0.0), (4.0, (2.0, 2.0), 0.5), (4.0, (6.0, 6.0), 0.8)])
+def test_passage_max_speed_pays_a_dash_less(full_speed, speeds, share):
+  """With passage_max_speed = 5 m/s a passage through the centre earns
+  clamp(2 - v_x / 5, 0, 1) of the scale (nothing from 10 m/s on), times
+  min(1, v_x / full_speed) when that is set too."""
+  passage, = [term for term in make_reward("sync_through_held", passage_full_speed=full_speed,
+                                           passage_max_speed=5.0)
+              if isinstance(term, GatePassage)]
+  velocity = lambda vx: torch.tensor([[vx, 0.0, 0.0]], dtype=torch.float64)
+  before = state([1.99, 0.0, 3.0]).set(("gate_passage", "paid"),
+                                       torch.zeros(1, 1, dtype=torch.bool))
+  before.set(("drone", "linear_velocity"), velocity(speeds[0]))
+  after = state([2.01, 0.0, 3.0]).set(("drone", "linear_velocity"), velocity(speeds[1]))
+  assert passage.term(before, after).item() == pytest.approx(100 * share)
+
+
+def test_passage_max_speed_is_checked():
+  with pytest.raises(ValueError, match=r"passage_max_speed=-1.0; allowed values: 0 \(no limit\)"):
+    make_reward("sync_passage", passage_max_speed=-1)
+  with pytest.raises(ValueError, match=r"passage_max_speed=3.0; .* >= passage_full_speed \(4.0\)"):
+    make_reward("sync_passage", passage_full_speed=4, passage_max_speed=3)
+  with pytest.raises(ValueError, match=r"max_speed=3.0; allowed values: 0 \(no limit\) or >= full_speed"):
+    GatePassage(full_speed=4.0, max_speed=3.0)
+  with pytest.raises(ValueError, match=r"passage_max_speed=-2.0; allowed values: 0 \(off\) or > 0"):
+    PPOConfig(reward="sync_through_held", passage_max_speed=-2.0)
+  with pytest.raises(ValueError, match=r"passage_max_speed=3.0; allowed values: 0 \(off\) or >= passage_full_speed"):
+    PPOConfig(reward="sync_through_held", passage_full_speed=4.0, passage_max_speed=3.0)
+  with pytest.raises(ValueError, match="passage_max_speed needs a reward with GatePassage"):
+    PPOConfig(reward="sync", passage_max_speed=5.0)
+
+
 def test_passage_full_speed_is_checked():
   with pytest.raises(ValueError, match=r"passage_full_speed=-1.0; allowed values: >= 0 m/s"):
     make_reward("sync_passage", passage_full_speed=-1)

@@ -14,7 +14,7 @@ def make_env(num_envs, num_workers=1, reward="sync", ranges="train", seed=None,
              rate_d_gains=D_GAINS, yaw_rate_max=OMEGA_MAX[2],
              gate_bonus=GATE_BONUS, passage_opening=PASSAGE_OPENING,
              passage_full_speed=0.0, sync_before_passage=1.0,
-             hide_gate_after_passage=False, **base_kwargs):
+             hide_gate_after_passage=False, passage_max_speed=0.0, **base_kwargs):
   """The swinging-gate task as the policy sees it.
 
   Args:
@@ -30,6 +30,9 @@ def make_env(num_envs, num_workers=1, reward="sync", ranges="train", seed=None,
     passage_full_speed: crossing speed [m/s, world x] from which
       `GatePassage` pays in full, slower passages in proportion (0: any
       speed; rewards with that term only).
+    passage_max_speed: crossing speed [m/s, world x] above which
+      `GatePassage` pays less, nothing from twice it on (0: no limit;
+      rewards with that term only).
     sync_before_passage: factor [-] on r_sync before the passage, in [0, 1]
       (reward "sync_through_held" only; 1: unscaled).
     controller: a `CTBRController` (None: the default one, with `rate_loop`).
@@ -54,7 +57,7 @@ def make_env(num_envs, num_workers=1, reward="sync", ranges="train", seed=None,
   """
   # bad names fail here, before any env is built
   rewards = make_reward(reward, gate_bonus, passage_opening, passage_full_speed,
-                        sync_before_passage)
+                        sync_before_passage, passage_max_speed)
   after_rewards = []  # transforms that read the rewards' memories of the step's end
   if hide_gate_after_passage:
     passage_keys = [term.paid_key for term in rewards if isinstance(term, OneTimeTerm)]

@@ -39,6 +39,12 @@ class PPOConfig:
   full; a slower passage earns min(1, v_x / passage_full_speed) of it, so
   that creeping through the plane, where the swinging ring hits a drone that
   does not move with it, is worth less than crossing fast. 0: any speed."""
+  passage_max_speed: float = 0.0
+  """Crossing speed [m/s, world x] above which the `GatePassage` term pays
+  less, clamp(2 - v_x / passage_max_speed, 0, 1) of it: nothing from twice
+  it on, so that a dash through the ring, which misses the moving opening
+  by more and flips braking behind it, is worth less (docs/learning.md,
+  session 56). 0: no limit."""
   sync_before_passage: float = 1.0
   """Factor [-] in [0, 1] on r_sync before the passage in reward
   "sync_through_held" (after it the terms are held at their maximum): below
@@ -603,6 +609,15 @@ class PPOConfig:
         raise ValueError(f"passage_full_speed={self.passage_full_speed!r}; "
                          "allowed values: 0 (off) or > 0 m/s")
       check_reward_has(GatePassage, "passage_full_speed")
+    if self.passage_max_speed:
+      if not self.passage_max_speed > 0:
+        raise ValueError(f"passage_max_speed={self.passage_max_speed!r}; "
+                         "allowed values: 0 (off) or > 0 m/s")
+      if not self.passage_max_speed >= self.passage_full_speed:
+        raise ValueError(f"passage_max_speed={self.passage_max_speed!r}; allowed "
+                         "values: 0 (off) or >= passage_full_speed "
+                         f"({self.passage_full_speed!r}) m/s")
+      check_reward_has(GatePassage, "passage_max_speed")
     check_sync_before_passage(self.sync_before_passage)
     if self.sync_before_passage != 1.0:
       check_reward_has(SyncHeldAfterPassage,

@@ -196,16 +196,27 @@ class GatePassage(OneTimeTerm):
   5.4 m/s, so a slow crossing spends long enough in the ring's reach to be
   hit unless it moves with the ring (run 24c's policy, hit in 59 % of its
   starts, crossed at ~1.2 m/s; seed 0's, at ~4.5 m/s). 0: any speed in full.
+
+  With ``max_speed`` > 0 [m/s] a crossing faster than it earns less,
+  clamp(2 - v_x / max_speed, 0, 1) of the amount: nothing from twice
+  `max_speed` on. A dash through the ring at 7-8 m/s misses the moving
+  opening by more and must brake so hard behind the plane that the drone
+  flips (run 49d's path, docs/learning.md, session 56). 0: no limit.
   """
 
   name = "passage"
   memory = "gate_passage"
 
-  def __init__(self, scale=GATE_BONUS, opening=PASSAGE_OPENING, full_speed=0.0):
+  def __init__(self, scale=GATE_BONUS, opening=PASSAGE_OPENING, full_speed=0.0,
+               max_speed=0.0):
     super().__init__()
     self.scale = float(scale)
     self.opening = float(opening)
     self.full_speed = float(full_speed)
+    self.max_speed = float(max_speed)
+    if self.full_speed and self.max_speed and not self.max_speed >= self.full_speed:
+      raise ValueError(f"max_speed={self.max_speed!r}; allowed values: 0 (no limit) "
+                       f"or >= full_speed ({self.full_speed!r}) m/s")
 
   def earned(self, tensordict, next_tensordict):
     crossing, miss = gate_plane_crossing(
@@ -213,10 +224,13 @@ class GatePassage(OneTimeTerm):
         tensordict.get(("gate", "position")), next_tensordict.get(("gate", "position")))
     inside = crossing & (miss < self.opening)
     amount = self.scale * (1 - miss / self.opening).clamp_min(0)
-    if self.full_speed > 0:
+    if self.full_speed > 0 or self.max_speed > 0:
       speed = 0.5 * (tensordict.get(("drone", "linear_velocity"))[..., 0:1]
                      + next_tensordict.get(("drone", "linear_velocity"))[..., 0:1])
-      amount = amount * (speed / self.full_speed).clamp(0, 1)
+      if self.full_speed > 0:
+        amount = amount * (speed / self.full_speed).clamp(0, 1)
+      if self.max_speed > 0:
+        amount = amount * (2 - speed / self.max_speed).clamp(0, 1)
     return inside, amount
 
 
@@ -422,7 +436,8 @@ REWARDS = {
 
 
 def make_reward(name, gate_bonus=GATE_BONUS, passage_opening=PASSAGE_OPENING,
-                passage_full_speed=0.0, sync_before_passage=1.0):
+                passage_full_speed=0.0, sync_before_passage=1.0,
+                passage_max_speed=0.0):
   """The reward function `name` as a `Compose` of its terms: the thesis's
   "target", "sparse" or "sync", or beyond the thesis "sync_progress" (sync +
   `GateProgress`), "sync_passage" (sync_progress + `GatePassage`) and
@@ -436,7 +451,8 @@ def make_reward(name, gate_bonus=GATE_BONUS, passage_opening=PASSAGE_OPENING,
   miss distance at which `GatePassage` pays nothing (default: where the drone
   touches the ring; the bonus sphere's 0.1 m asks for more precision),
   `passage_full_speed` [m/s] the crossing speed from which it pays in full
-  (0: any speed); `sync_before_passage` [-] the factor on r_sync before the
+  (0: any speed), `passage_max_speed` [m/s] the one above which it pays
+  less, nothing from twice it on (0: no limit); `sync_before_passage` [-] the factor on r_sync before the
   passage of `SyncHeldAfterPassage` ("sync_through_held" only; 1: none)."""
   if name not in REWARDS:
     raise ValueError(f"reward={name!r}; allowed values: "
@@ -452,6 +468,11 @@ def make_reward(name, gate_bonus=GATE_BONUS, passage_opening=PASSAGE_OPENING,
   if not passage_full_speed >= 0:
     raise ValueError(f"passage_full_speed={passage_full_speed!r}; allowed "
                      "values: >= 0 m/s (0: any speed in full)")
+  passage_max_speed = float(passage_max_speed)
+  if not (passage_max_speed == 0 or passage_max_speed >= max(passage_full_speed, 1e-9)):
+    raise ValueError(f"passage_max_speed={passage_max_speed!r}; allowed values: 0 "
+                     f"(no limit) or > 0 m/s and >= passage_full_speed "
+                     f"({passage_full_speed!r})")
   sync_before_passage = check_sync_before_passage(sync_before_passage)
   if sync_before_passage != 1.0 and SyncHeldAfterPassage not in REWARDS[name]:
     raise ValueError(f"sync_before_passage={sync_before_passage!r} needs reward "
@@ -462,6 +483,7 @@ def make_reward(name, gate_bonus=GATE_BONUS, passage_opening=PASSAGE_OPENING,
     if term is GateBonus:
       return term(gate_bonus)
     if term is GatePassage:
-      return term(opening=passage_opening, full_speed=passage_full_speed)
+      return term(opening=passage_opening, full_speed=passage_full_speed,
+                  max_speed=passage_max_speed)
     return term()
   return Compose(*(build(term) for term in REWARDS[name]))
