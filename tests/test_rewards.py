@@ -364,6 +364,8 @@ def test_passage_max_speed_is_checked():
     make_reward("sync_passage", passage_full_speed=4, passage_max_speed=3)
   with pytest.raises(ValueError, match=r"max_speed=3.0; allowed values: 0 \(no limit\) or >= full_speed"):
     GatePassage(full_speed=4.0, max_speed=3.0)
+  with pytest.raises(ValueError, match=r"max_speed=-5.0; allowed values: 0 \(no limit\) or > 0 m/s"):
+    GatePassage(max_speed=-5.0)
   with pytest.raises(ValueError, match=r"passage_max_speed=-2.0; allowed values: 0 \(off\) or > 0"):
     PPOConfig(reward="sync_through_held", passage_max_speed=-2.0)
   with pytest.raises(ValueError, match=r"passage_max_speed=3.0; allowed values: 0 \(off\) or >= passage_full_speed"):

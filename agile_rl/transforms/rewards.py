@@ -201,7 +201,9 @@ class GatePassage(OneTimeTerm):
   clamp(2 - v_x / max_speed, 0, 1) of the amount: nothing from twice
   `max_speed` on. A dash through the ring at 7-8 m/s misses the moving
   opening by more and must brake so hard behind the plane that the drone
-  flips (run 49d's path, docs/learning.md, session 56). 0: no limit.
+  flips (run 49d's path); on that path `max_speed` 5 left the crossings at
+  7.5 m/s and cost 8.6 points of success (run 56b, docs/learning.md,
+  session 56). 0: no limit.
   """
 
   name = "passage"
@@ -214,6 +216,9 @@ class GatePassage(OneTimeTerm):
     self.opening = float(opening)
     self.full_speed = float(full_speed)
     self.max_speed = float(max_speed)
+    if not self.max_speed >= 0:
+      raise ValueError(f"max_speed={self.max_speed!r}; allowed values: 0 (no limit) "
+                       "or > 0 m/s")
     if self.full_speed and self.max_speed and not self.max_speed >= self.full_speed:
       raise ValueError(f"max_speed={self.max_speed!r}; allowed values: 0 (no limit) "
                        f"or >= full_speed ({self.full_speed!r}) m/s")
@@ -452,8 +457,9 @@ def make_reward(name, gate_bonus=GATE_BONUS, passage_opening=PASSAGE_OPENING,
   touches the ring; the bonus sphere's 0.1 m asks for more precision),
   `passage_full_speed` [m/s] the crossing speed from which it pays in full
   (0: any speed), `passage_max_speed` [m/s] the one above which it pays
-  less, nothing from twice it on (0: no limit); `sync_before_passage` [-] the factor on r_sync before the
-  passage of `SyncHeldAfterPassage` ("sync_through_held" only; 1: none)."""
+  less, nothing from twice it on (0: no limit); `sync_before_passage` [-]
+  the factor on r_sync before the passage of `SyncHeldAfterPassage`
+  ("sync_through_held" only; 1: none)."""
   if name not in REWARDS:
     raise ValueError(f"reward={name!r}; allowed values: "
                      f"{', '.join(map(repr, REWARDS))}")
