@@ -318,6 +318,17 @@ def test_passage_opening_is_an_option():
   PPOConfig(passage_opening=0.205)  # as typed
 
 
+def centre_crossing(vx_before, vx_after):
+  """(before, after) of a step crossing the gate plane through the ring
+  centre in +x, the drone's world-x velocity [m/s] at either end."""
+  velocity = lambda vx: torch.tensor([[vx, 0.0, 0.0]], dtype=torch.float64)
+  before = state([1.99, 0.0, 3.0]).set(("gate_passage", "paid"),
+                                       torch.zeros(1, 1, dtype=torch.bool))
+  before.set(("drone", "linear_velocity"), velocity(vx_before))
+  after = state([2.01, 0.0, 3.0]).set(("drone", "linear_velocity"), velocity(vx_after))
+  return before, after
+
+
 @pytest.mark.parametrize("speeds, share", [((1.0, 1.0), 0.25), ((1.5, 2.5), 0.5),
                                            ((4.0, 4.0), 1.0), ((7.0, 9.0), 1.0),
                                            ((-1.0, 0.5), 0.0)])
@@ -326,11 +337,7 @@ def test_passage_full_speed_pays_a_slow_crossing_in_proportion(speeds, share):
   min(1, v_x / 4) of the scale, v_x averaged over the crossing step."""
   passage, = [term for term in make_reward("sync_through_held", passage_full_speed=4.0)
               if isinstance(term, GatePassage)]
-  velocity = lambda vx: torch.tensor([[vx, 0.0, 0.0]], dtype=torch.float64)
-  before = state([1.99, 0.0, 3.0]).set(("gate_passage", "paid"),
-                                       torch.zeros(1, 1, dtype=torch.bool))
-  before.set(("drone", "linear_velocity"), velocity(speeds[0]))
-  after = state([2.01, 0.0, 3.0]).set(("drone", "linear_velocity"), velocity(speeds[1]))
+  before, after = centre_crossing(*speeds)
   assert passage.term(before, after).item() == pytest.approx(100 * share)
   assert after["gate_passage", "paid"].item()  # paid (if little): once only
   # 0 (the default) pays any speed in full, and reads no velocity
@@ -349,11 +356,7 @@ def test_passage_max_speed_pays_a_dash_less(full_speed, speeds, share):
   passage, = [term for term in make_reward("sync_through_held", passage_full_speed=full_speed,
                                            passage_max_speed=5.0)
               if isinstance(term, GatePassage)]
-  velocity = lambda vx: torch.tensor([[vx, 0.0, 0.0]], dtype=torch.float64)
-  before = state([1.99, 0.0, 3.0]).set(("gate_passage", "paid"),
-                                       torch.zeros(1, 1, dtype=torch.bool))
-  before.set(("drone", "linear_velocity"), velocity(speeds[0]))
-  after = state([2.01, 0.0, 3.0]).set(("drone", "linear_velocity"), velocity(speeds[1]))
+  before, after = centre_crossing(*speeds)
   assert passage.term(before, after).item() == pytest.approx(100 * share)
 
 
