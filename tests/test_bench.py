@@ -91,3 +91,49 @@ def test_update_benchmark_refuses_an_unknown_variant():
                        capture_output=True, text=True, timeout=120)
   assert out.returncode == 1
   assert "--variants ppo_fast: allowed values: ppo_sync, ppo_sync_bf16" in out.stderr
+
+
+def _train(*flags):
+  out = subprocess.run([sys.executable, "-m", "agile_rl.bench", "train", *TINY["train"],
+                        "--configurations", "default", *flags],
+                       env=dict(os.environ, MUJOCO_GL="disable"), capture_output=True,
+                       text=True, timeout=600)
+  return out
+
+
+def test_train_benchmark_keeps_reads_and_resumes_its_runs(tmp_path):
+  """Two runs of the budget take more than a sitting: a kept run is read, not
+  trained again, and a larger budget resumes it from its checkpoint."""
+  work = tmp_path / "train"
+  first = _train("--work-dir", str(work))
+  assert first.returncode == 0, first.stderr[-2000:]
+  first = json.loads(first.stdout)
+  assert "thesis" not in first and first["default_over_thesis_seconds_to_90"] is None
+  assert first["default"]["frames"] == 1024 and first["default"]["resumed_at_frames"] == []
+  assert (work / "default.log").is_file() and (work / "default" / "checkpoint.pt").is_file()
+  scalars = work / "default" / "scalars" / "train" / "wall_time_s.csv"
+  logged = scalars.read_text()
+
+  again = _train("--work-dir", str(work))
+  assert again.returncode == 0, again.stderr[-2000:]
+  assert json.loads(again.stdout)["default"] == first["default"]
+  assert scalars.read_text() == logged  # read, not trained again
+
+  longer = _train("--work-dir", str(work), "--frames", "2048")
+  assert longer.returncode == 0, longer.stderr[-2000:]
+  longer = json.loads(longer.stdout)["default"]
+  assert longer["frames"] == 2048 and longer["resumed_at_frames"] == [1024]
+  assert scalars.read_text().startswith(logged)  # the first part's rows kept
+  assert longer["wall_time_s"] > first["default"]["wall_time_s"]  # over both parts
+
+
+@pytest.mark.parametrize("change, message", [
+    (["--seed", "1"], "holds a run of"),
+    (["--eval-every", "0"], "--eval-every 0: must be a positive integer"),
+])
+def test_train_benchmark_refuses_to_mix_runs(tmp_path, change, message):
+  work = tmp_path / "train"
+  assert _train("--work-dir", str(work)).returncode == 0
+  out = _train("--work-dir", str(work), "--frames", "2048", *change)
+  assert out.returncode == 1 and message in out.stderr, out.stderr[-2000:]
+  assert json.loads(_train("--work-dir", str(work)).stdout)["default"]["frames"] == 1024

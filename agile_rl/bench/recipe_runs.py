@@ -19,15 +19,24 @@ def check_recipe(recipe):
     raise SystemExit(f"recipe {recipe!r}: no recipes/{recipe}.py")
 
 
-def run_recipe(recipe, flags, run_dir, run_name):
+def run_recipe(recipe, flags, run_dir, run_name, log_path=None):
   """Trains `recipe` with `flags` (its command-line options) and a csv
-  logger into run_dir/run_name; returns that folder."""
+  logger into run_dir/run_name; returns that folder. With `log_path` the
+  recipe's output is appended to that file as it runs (for runs of hours,
+  to watch), else captured."""
   command = [sys.executable, os.path.join(RECIPE_DIR, f"{recipe}.py"), *map(str, flags),
              "--logger", "csv", "--run-dir", run_dir, "--run-name", run_name]
-  out = subprocess.run(command, env=dict(os.environ, MUJOCO_GL="disable"),
-                       capture_output=True, text=True)
+  env = dict(os.environ, MUJOCO_GL="disable")
+  if log_path is None:
+    out = subprocess.run(command, env=env, capture_output=True, text=True)
+    error = out.stderr
+  else:
+    with open(log_path, "a") as log:
+      out = subprocess.run(command, env=env, stdout=log, stderr=subprocess.STDOUT)
+    with open(log_path) as log:
+      error = log.read()
   if out.returncode:
-    raise RuntimeError(f"{recipe} ({run_name}) failed:\n{out.stderr[-3000:]}")
+    raise RuntimeError(f"{recipe} ({run_name}) failed:\n{error[-3000:]}")
   return os.path.join(run_dir, run_name)
 
 
