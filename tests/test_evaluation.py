@@ -7,6 +7,7 @@ import sys
 
 import numpy as np
 import pytest
+import torch
 from PIL import Image
 
 from agile_rl import controller_options, load_policy
@@ -53,6 +54,19 @@ def test_counts_add_up_and_random_policy_crashes():
   assert (episodes["crash_cause"][~crashed] == 0).all()
   assert sum(summary["crash_causes"].values()) == summary["crashed"]["count"]
   assert "crashes: gate contact 0, flipped" in markdown_table(summary)
+
+
+def test_an_evaluation_leaves_the_callers_random_stream_alone():
+  """A training run evaluates between its updates; the evaluation seeds torch's
+  stream for its own draws, and the run's next draws must not depend on it."""
+  torch.manual_seed(11)
+  expected = torch.rand(5)
+  torch.manual_seed(11)
+  first = run_episodes("random", 4, seed=3, num_envs=4)
+  assert torch.equal(torch.rand(5), expected)
+  second = run_episodes("random", 4, seed=3, num_envs=4)  # its own draws: the same
+  for field in ("start_gate_angle", "step_count", "outcome"):
+    assert np.array_equal(first["episodes"][field], second["episodes"][field])
 
 
 def test_scripted_flight_through_a_still_gate_succeeds():

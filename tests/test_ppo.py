@@ -344,6 +344,23 @@ def test_weight_average_means_float_state_and_swaps_back():
   assert torch.equal(copy.averaged_state_dict()["weight"], mean["weight"])
 
 
+def test_evaluations_do_not_change_what_a_run_learns(tmp_path):
+  """A run evaluated after every update and one never evaluated draw the same
+  noise and minibatches, so their updates agree bit for bit (until session 57
+  each evaluation reseeded torch's stream: the runs parted at the first one)."""
+  scalars = {}
+  for every in ("1", "0"):
+    result = run_recipe("ppo_sync", tmp_path / every, "--total-frames", "2048",
+                        "--eval-every", every)
+    assert result.returncode == 0, result.stderr[-3000:]
+    scalars[every] = {name: logged_scalars(tmp_path / every, "ppo_sync_s0", name)
+                      for name in ("kl", "loss_objective", "loss_critic")}
+  assert len(logged_scalars(tmp_path / "1", "ppo_sync_s0", "success_rate",
+                            group="eval")) == 4
+  assert not os.path.isdir(tmp_path / "0" / "ppo_sync_s0" / "scalars" / "eval")
+  assert len(scalars["1"]["kl"]) == 4 and scalars["1"] == scalars["0"]
+
+
 def test_average_actor_last_writes_the_mean_of_the_last_updates(tmp_path):
   """--average-actor-last 0.5 of 4 updates: averaged.pt is the mean of the
   actors after updates 3 and 4 (those the kept checkpoints hold), scored by

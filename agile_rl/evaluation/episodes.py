@@ -7,6 +7,8 @@ side by side; a simulation that finishes an episode starts its next one at
 once, until every simulation has run its share.
 """
 
+import functools
+
 import numpy as np
 import torch
 from torchrl.envs.utils import ExplorationType, RandomPolicy, set_exploration_type
@@ -55,6 +57,20 @@ TRAJECTORY_FIELDS = {
 }
 
 
+def _own_random_stream(run):
+  """Runs `run` on a fork of torch's global random stream. An evaluation seeds
+  that stream (the same draws every time) and must leave the caller's alone: a
+  training run that evaluates then draws the same exploration noise and
+  minibatches as one that does not. (Until session 57 each evaluation reseeded
+  it, so a run's noise and minibatches repeated every eval_every iterations.)"""
+  @functools.wraps(run)
+  def forked(*args, **kwargs):
+    with torch.random.fork_rng(devices=[]):
+      return run(*args, **kwargs)
+  return forked
+
+
+@_own_random_stream
 def run_episodes(policy, episodes, ranges="train", seed=0, reward="sync",
                  num_envs=1024, trajectories=0, rate_loop=None,
                  gate_bonus=GATE_BONUS, rate_d_gains=None,
