@@ -94,11 +94,11 @@ def test_update_benchmark_refuses_an_unknown_variant():
 
 
 def _train(*flags):
-  out = subprocess.run([sys.executable, "-m", "agile_rl.bench", "train", *TINY["train"],
-                        "--configurations", "default", *flags],
-                       env=dict(os.environ, MUJOCO_GL="disable"), capture_output=True,
-                       text=True, timeout=600)
-  return out
+  """The train benchmark at TINY sizes, its default configuration only."""
+  return subprocess.run([sys.executable, "-m", "agile_rl.bench", "train", *TINY["train"],
+                         "--configurations", "default", *flags],
+                        env=dict(os.environ, MUJOCO_GL="disable"), capture_output=True,
+                        text=True, timeout=600)
 
 
 def test_train_benchmark_keeps_reads_and_resumes_its_runs(tmp_path):
