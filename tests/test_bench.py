@@ -137,3 +137,11 @@ def test_train_benchmark_refuses_to_mix_runs(tmp_path, change, message):
   out = _train("--work-dir", str(work), "--frames", "2048", *change)
   assert out.returncode == 1 and message in out.stderr, out.stderr[-2000:]
   assert json.loads(_train("--work-dir", str(work)).stdout)["default"]["frames"] == 1024
+
+
+@pytest.mark.parametrize("to_log", [False, True])
+def test_a_failed_recipe_run_reports_the_end_of_its_output(tmp_path, to_log):
+  from agile_rl.bench.recipe_runs import run_recipe
+  log = str(tmp_path / "run.log") if to_log else None
+  with pytest.raises(RuntimeError, match="num_envs=0; allowed values"):
+    run_recipe("ppo_sync_plus", ["--num-envs", "0"], str(tmp_path), "bad", log_path=log)

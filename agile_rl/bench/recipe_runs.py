@@ -29,15 +29,22 @@ def run_recipe(recipe, flags, run_dir, run_name, log_path=None):
   env = dict(os.environ, MUJOCO_GL="disable")
   if log_path is None:
     out = subprocess.run(command, env=env, capture_output=True, text=True)
-    error = out.stderr
   else:
     with open(log_path, "a") as log:
       out = subprocess.run(command, env=env, stdout=log, stderr=subprocess.STDOUT)
-    with open(log_path) as log:
-      error = log.read()
   if out.returncode:
-    raise RuntimeError(f"{recipe} ({run_name}) failed:\n{error[-3000:]}")
+    raise RuntimeError(f"{recipe} ({run_name}) failed:\n{_tail(out.stderr, log_path)}")
   return os.path.join(run_dir, run_name)
+
+
+def _tail(stderr, log_path, chars=3000):
+  """The last `chars` of a failed run's output: its captured stderr, or the
+  end of its log file (read only on a failure: after hours it is MBs)."""
+  if log_path is None:
+    return stderr[-chars:]
+  with open(log_path, "rb") as log:
+    log.seek(max(0, os.path.getsize(log_path) - chars))
+    return log.read().decode(errors="replace")
 
 
 def read_scalars(folder, group, name):
