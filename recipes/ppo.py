@@ -34,7 +34,8 @@ from agile_rl.envs.termination import MAX_EPISODE_STEPS
 from agile_rl.evaluation import run_episodes, summarize
 from agile_rl.objectives.averaging import WeightAverage
 from agile_rl.objectives.bounds import bounds_loss, share_beyond
-from agile_rl.objectives.checkpoint import load_checkpoint, save_checkpoint
+from agile_rl.objectives.checkpoint import (load_checkpoint, save_checkpoint,
+                                             set_aside_scalars_after)
 from agile_rl.objectives.config import VALUES_BEFORE_OPTION, PPOConfig
 from agile_rl.objectives.curriculum import CURRICULA
 from agile_rl.objectives.kl import LastGaussian, gaussian_kl
@@ -233,6 +234,11 @@ def train(config, resume=None, recipe="ppo"):
     best_success = state.get("best_success", -1.0)
     wall_time = state.get("wall_time", 0.0)
     evaluations = state.get("evaluations", 0)
+    moved = set_aside_scalars_after(run_dir, frames)
+    if moved:
+      print(f"moved {moved} csv rows past the checkpoint's {frames} frames to "
+            "scalars/**/*.csv.dropped (the run stopped between checkpoints)",
+            file=sys.stderr)
     if curriculum is not None and "curriculum" in state:
       curriculum.load_state_dict(state["curriculum"])
       apply_curriculum()

@@ -110,6 +110,7 @@ def test_train_benchmark_keeps_reads_and_resumes_its_runs(tmp_path):
   first = json.loads(first.stdout)
   assert "thesis" not in first and first["default_over_thesis_seconds_to_90"] is None
   assert first["default"]["frames"] == 1024 and first["default"]["resumed_at_frames"] == []
+  assert first["default"]["reached_budget"]
   assert (work / "default.log").is_file() and (work / "default" / "checkpoint.pt").is_file()
   scalars = work / "default" / "scalars" / "train" / "wall_time_s.csv"
   logged = scalars.read_text()

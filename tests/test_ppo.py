@@ -17,7 +17,8 @@ from tensordict import TensorDict
 from agile_rl import load_policy
 from agile_rl.envs import make_env
 from agile_rl.objectives.averaging import WeightAverage
-from agile_rl.objectives.checkpoint import load_checkpoint, save_checkpoint
+from agile_rl.objectives.checkpoint import (load_checkpoint, save_checkpoint,
+                                             set_aside_scalars_after)
 from agile_rl.objectives.config import PPOConfig
 from agile_rl.objectives.policy import average_policies, export_policy, read_policy
 
@@ -306,6 +307,37 @@ def test_kept_checkpoints_average_into_a_policy_file(tmp_path):
   assert not os.path.exists(tmp_path / "bad.pt")
   with pytest.raises(ValueError, match="paths: 1 given; averaging needs at least two"):
     average_policies(kept[:1], tmp_path / "one.pt")
+
+
+def test_a_resume_from_an_earlier_checkpoint_drops_the_rows_past_it(tmp_path):
+  """A run killed between checkpoints (SIGKILL) logged iterations its
+  checkpoint does not hold: resumed from there, its csv files go on from the
+  checkpoint's step, each step logged once."""
+  flags = ["--total-frames", "2048", "--keep-checkpoints", "true"]
+  result = run_recipe("ppo_sync", tmp_path, *flags)
+  assert result.returncode == 0, result.stderr[-3000:]
+  earlier = os.path.join(tmp_path, "ppo_sync_s0", "checkpoints", "000000001024.pt")
+  result = run_recipe("ppo_sync", tmp_path, *flags, "--resume", earlier)
+  assert result.returncode == 0, result.stderr[-3000:]
+  assert "csv rows past the checkpoint's 1024 frames" in result.stderr
+  assert frames_logged(tmp_path, "ppo_sync_s0") == [512, 1024, 1536, 2048]
+  evaluated = logged_scalars(tmp_path, "ppo_sync_s0", "success_rate", group="eval")
+  assert [frames for frames, _ in evaluated] == [1024, 2048]
+
+
+def test_scalars_past_a_step_are_set_aside(tmp_path):
+  scalars = tmp_path / "scalars" / "train"
+  scalars.mkdir(parents=True)
+  (scalars / "kl.csv").write_text("512,0.1\n1024,0.2\n1536,0.3\n")
+  (scalars / "lr.csv").write_text("512,0.001\n")
+  (tmp_path / "scalars" / "notes.txt").write_text("1536,kept\n")
+  assert set_aside_scalars_after(tmp_path, 1024) == 1
+  assert (scalars / "kl.csv").read_text() == "512,0.1\n1024,0.2\n"
+  assert (scalars / "kl.csv.dropped").read_text() == "1536,0.3\n"  # aside, not lost
+  assert (scalars / "lr.csv").read_text() == "512,0.001\n"
+  assert (tmp_path / "scalars" / "notes.txt").read_text() == "1536,kept\n"
+  assert set_aside_scalars_after(tmp_path, 1024) == 0
+  assert sorted(p.name for p in scalars.iterdir()) == ["kl.csv", "kl.csv.dropped", "lr.csv"]
 
 
 def test_weight_average_means_float_state_and_swaps_back():

@@ -28,6 +28,7 @@ import os
 import tempfile
 
 from agile_rl.bench.recipe_runs import check_recipe, read_scalars, run_recipe
+from agile_rl.objectives.checkpoint import read_state
 
 THRESHOLDS = (0.9, 0.975)
 SETTINGS = "bench_settings.json"  # a kept run's recipe and options, beside its scalars
@@ -144,8 +145,11 @@ def run(args):
       if done < args.frames:
         flags = [*_flags(args, name), "--total-frames", str(args.frames)]
         if done:
-          flags += ["--resume", os.path.join(folder, "checkpoint.pt")]
-          resumes.append(done)
+          checkpoint = os.path.join(folder, "checkpoint.pt")
+          flags += ["--resume", checkpoint]
+          # the checkpoint's, not the csv's last step: a run killed between
+          # checkpoints resumes from the earlier one (and drops the rows past it)
+          resumes.append(read_state(checkpoint)["frames"])
         os.makedirs(folder, exist_ok=True)
         with open(os.path.join(folder, SETTINGS), "w") as f:
           json.dump({"recipe": args.recipe, "flags": _flags(args, name),
@@ -153,6 +157,8 @@ def run(args):
         log = os.path.join(work_dir, f"{name}.log") if args.work_dir else None
         run_recipe(args.recipe, flags, work_dir, name, log_path=log)
       result[name] = _time_to_success(folder)
+      # False for a run stopped early (Ctrl-C, SIGTERM): a later call resumes it
+      result[name]["reached_budget"] = result[name]["frames"] >= args.frames
       result[name]["resumed_at_frames"] = resumes
   thesis = result.get("thesis", {}).get("seconds_to_90")
   default = result.get("default", {}).get("seconds_to_90")

@@ -91,3 +91,30 @@ def read_state(path):
 
 def _same(value):
   return tuple(value) if isinstance(value, (list, tuple)) else value
+
+
+def set_aside_scalars_after(run_dir, frames):
+  """Moves the rows past `frames` env steps of the csv scalars under
+  run_dir/scalars to a `<name>.csv.dropped` beside each file, so that a run
+  resumed from a checkpoint at `frames` continues its csv files from there.
+  A run killed between checkpoints (SIGKILL, a power cut) logged iterations
+  its checkpoint does not hold, and the resume logs those steps again; the
+  rows are kept aside, not deleted. Returns the number of rows moved."""
+  moved = 0
+  for folder, _, names in os.walk(os.path.join(run_dir, "scalars")):
+    for name in names:
+      if not name.endswith(".csv"):
+        continue
+      path = os.path.join(folder, name)
+      with open(path) as f:
+        rows = [row for row in f if row.strip()]
+      is_past = [float(row.split(",")[0]) > frames for row in rows]
+      if not any(is_past):
+        continue
+      moved += sum(is_past)
+      with open(path + ".dropped", "a") as f:
+        f.writelines(row for row, past in zip(rows, is_past) if past)
+      with tempfile.NamedTemporaryFile("w", dir=folder, suffix=".tmp", delete=False) as f:
+        f.writelines(row for row, past in zip(rows, is_past) if not past)
+      os.replace(f.name, path)  # a crash mid-write leaves the old file whole
+  return moved
