@@ -309,7 +309,7 @@ def test_kept_checkpoints_average_into_a_policy_file(tmp_path):
     average_policies(kept[:1], tmp_path / "one.pt")
 
 
-def test_a_resume_from_an_earlier_checkpoint_drops_the_rows_past_it(tmp_path):
+def test_a_resume_from_an_earlier_checkpoint_sets_aside_the_rows_past_it(tmp_path):
   """A run killed between checkpoints (SIGKILL) logged iterations its
   checkpoint does not hold: resumed from there, its csv files go on from the
   checkpoint's step, each step logged once."""

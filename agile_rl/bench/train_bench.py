@@ -148,7 +148,7 @@ def run(args):
           checkpoint = os.path.join(folder, "checkpoint.pt")
           flags += ["--resume", checkpoint]
           # the checkpoint's, not the csv's last step: a run killed between
-          # checkpoints resumes from the earlier one (and drops the rows past it)
+          # checkpoints resumes from the earlier one (and sets the rows past it aside)
           resumes.append(read_state(checkpoint)["frames"])
         os.makedirs(folder, exist_ok=True)
         with open(os.path.join(folder, SETTINGS), "w") as f:
