@@ -329,11 +329,13 @@ def test_scalars_past_a_step_are_set_aside(tmp_path):
   scalars = tmp_path / "scalars" / "train"
   scalars.mkdir(parents=True)
   (scalars / "kl.csv").write_text("512,0.1\n1024,0.2\n1536,0.3\n")
+  (scalars / "kl.csv").chmod(0o644)
   (scalars / "lr.csv").write_text("512,0.001\n")
   (tmp_path / "scalars" / "notes.txt").write_text("1536,kept\n")
   assert set_aside_scalars_after(tmp_path, 1024) == 1
   assert (scalars / "kl.csv").read_text() == "512,0.1\n1024,0.2\n"
   assert (scalars / "kl.csv.dropped").read_text() == "1536,0.3\n"  # aside, not lost
+  assert (scalars / "kl.csv").stat().st_mode & 0o777 == 0o644  # not the temporary file's 0600
   assert (scalars / "lr.csv").read_text() == "512,0.001\n"
   assert (tmp_path / "scalars" / "notes.txt").read_text() == "1536,kept\n"
   assert set_aside_scalars_after(tmp_path, 1024) == 0

@@ -2,6 +2,7 @@
 
 import dataclasses
 import os
+import shutil
 import tempfile
 
 import torch
@@ -116,5 +117,6 @@ def set_aside_scalars_after(run_dir, frames):
         f.writelines(row for row, past in zip(rows, is_past) if past)
       with tempfile.NamedTemporaryFile("w", dir=folder, suffix=".tmp", delete=False) as f:
         f.writelines(row for row, past in zip(rows, is_past) if not past)
+      shutil.copymode(path, f.name)  # a temporary file is private (0600); keep the csv's mode
       os.replace(f.name, path)  # a crash mid-write leaves the old file whole
   return moved
