@@ -342,6 +342,20 @@ def test_scalars_past_a_step_are_set_aside(tmp_path):
   assert sorted(p.name for p in scalars.iterdir()) == ["kl.csv", "kl.csv.dropped", "lr.csv"]
 
 
+def test_checkpoints_get_the_mode_of_a_plain_file(tmp_path):
+  # written through a private temporary file, they were 0600 whatever the umask
+  umask = os.umask(0o022)
+  try:
+    save_checkpoint(tmp_path / "new.pt", {"frames": 1})
+    assert (tmp_path / "new.pt").stat().st_mode & 0o777 == 0o644
+    (tmp_path / "new.pt").chmod(0o640)  # a mode the user chose is kept
+    save_checkpoint(tmp_path / "new.pt", {"frames": 2})
+    assert (tmp_path / "new.pt").stat().st_mode & 0o777 == 0o640
+  finally:
+    os.umask(umask)
+  assert torch.load(tmp_path / "new.pt", weights_only=True)["frames"] == 2
+
+
 def test_weight_average_means_float_state_and_swaps_back():
   module = torch.nn.Linear(3, 2)
   module.register_buffer("count", torch.tensor(0))  # integer state: the last

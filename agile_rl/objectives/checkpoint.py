@@ -2,7 +2,6 @@
 
 import dataclasses
 import os
-import shutil
 import tempfile
 
 import torch
@@ -29,6 +28,7 @@ def save_checkpoint(path, state):
   try:
     with os.fdopen(handle, "wb") as file:
       torch.save({"format": FORMAT, **state}, file)
+    os.chmod(temporary, _plain_file_mode(path))
     os.replace(temporary, path)
   except BaseException:
     if os.path.exists(temporary):
@@ -90,6 +90,19 @@ def read_state(path):
   return state
 
 
+def _plain_file_mode(path):
+  """The permission bits `path` would have if written in place: its own if it
+  exists, else what open() gives under the umask. A temporary file is private
+  (0600), and renamed over `path` it would hide a run's checkpoints, policies
+  and csv files from the other users of a shared machine."""
+  try:
+    return os.stat(path).st_mode & 0o7777
+  except FileNotFoundError:
+    umask = os.umask(0)  # reading the umask means setting it
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
 def _same(value):
   return tuple(value) if isinstance(value, (list, tuple)) else value
 
@@ -117,6 +130,6 @@ def set_aside_scalars_after(run_dir, frames):
         f.writelines(row for row, past in zip(rows, is_past) if past)
       with tempfile.NamedTemporaryFile("w", dir=folder, suffix=".tmp", delete=False) as f:
         f.writelines(row for row, past in zip(rows, is_past) if not past)
-      shutil.copymode(path, f.name)  # a temporary file is private (0600); keep the csv's mode
+      os.chmod(f.name, _plain_file_mode(path))
       os.replace(f.name, path)  # a crash mid-write leaves the old file whole
   return moved
