@@ -356,6 +356,26 @@ def test_checkpoints_get_the_mode_of_a_plain_file(tmp_path):
   assert torch.load(tmp_path / "new.pt", weights_only=True)["frames"] == 2
 
 
+def test_a_failed_write_keeps_the_old_file_and_leaves_no_temporary(tmp_path, monkeypatch):
+  scalars = tmp_path / "scalars"
+  scalars.mkdir()
+  (scalars / "kl.csv").write_text("512,0.1\n1024,0.2\n")
+  save_checkpoint(tmp_path / "checkpoint.pt", {"frames": 1})
+
+  def full_disk(*args):
+    raise OSError(28, "No space left on device")
+
+  monkeypatch.setattr(os, "replace", full_disk)
+  with pytest.raises(OSError, match="No space left"):
+    save_checkpoint(tmp_path / "checkpoint.pt", {"frames": 2})
+  with pytest.raises(OSError, match="No space left"):
+    set_aside_scalars_after(tmp_path, 512)
+  monkeypatch.undo()
+  assert torch.load(tmp_path / "checkpoint.pt", weights_only=True)["frames"] == 1
+  assert (scalars / "kl.csv").read_text() == "512,0.1\n1024,0.2\n"
+  assert not list(tmp_path.rglob("*.tmp"))
+
+
 def test_weight_average_means_float_state_and_swaps_back():
   module = torch.nn.Linear(3, 2)
   module.register_buffer("count", torch.tensor(0))  # integer state: the last

@@ -22,18 +22,8 @@ def save_checkpoint(path, state):
   `path` through a temporary file in the same folder and a rename, so a crash
   mid-write leaves the previous checkpoint intact. Its "format" defaults to
   a PPO checkpoint's."""
-  folder = os.path.dirname(os.path.abspath(path))
-  os.makedirs(folder, exist_ok=True)
-  handle, temporary = tempfile.mkstemp(dir=folder, suffix=".tmp")
-  try:
-    with os.fdopen(handle, "wb") as file:
-      torch.save({"format": FORMAT, **state}, file)
-    os.chmod(temporary, _plain_file_mode(path))
-    os.replace(temporary, path)
-  except BaseException:
-    if os.path.exists(temporary):
-      os.remove(temporary)
-    raise
+  os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+  _write_atomically(path, "wb", lambda file: torch.save({"format": FORMAT, **state}, file))
 
 
 def load_checkpoint(path, config=None):
@@ -128,8 +118,23 @@ def set_aside_scalars_after(run_dir, frames):
       moved += sum(is_past)
       with open(path + ".dropped", "a") as f:
         f.writelines(row for row, past in zip(rows, is_past) if past)
-      with tempfile.NamedTemporaryFile("w", dir=folder, suffix=".tmp", delete=False) as f:
-        f.writelines(row for row, past in zip(rows, is_past) if not past)
-      os.chmod(f.name, _plain_file_mode(path))
-      os.replace(f.name, path)  # a crash mid-write leaves the old file whole
+      kept = [row for row, past in zip(rows, is_past) if not past]
+      _write_atomically(path, "w", lambda file: file.writelines(kept))
   return moved
+
+
+def _write_atomically(path, mode, write):
+  """Calls `write(file)` on a temporary file beside `path` (opened with
+  `mode`) and renames it over `path`: a crash mid-write leaves the old file
+  whole, and a failed write leaves no temporary file behind."""
+  handle, temporary = tempfile.mkstemp(dir=os.path.dirname(os.path.abspath(path)),
+                                       suffix=".tmp")
+  try:
+    with os.fdopen(handle, mode) as file:
+      write(file)
+    os.chmod(temporary, _plain_file_mode(path))
+    os.replace(temporary, path)
+  except BaseException:
+    if os.path.exists(temporary):
+      os.remove(temporary)
+    raise
