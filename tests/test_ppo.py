@@ -374,6 +374,10 @@ def test_a_failed_write_keeps_the_old_file_and_leaves_no_temporary(tmp_path, mon
   assert torch.load(tmp_path / "checkpoint.pt", weights_only=True)["frames"] == 1
   assert (scalars / "kl.csv").read_text() == "512,0.1\n1024,0.2\n"
   assert not list(tmp_path.rglob("*.tmp"))
+  # the retry (the resume run again) sets the row aside once, not twice
+  assert set_aside_scalars_after(tmp_path, 512) == 1
+  assert (scalars / "kl.csv").read_text() == "512,0.1\n"
+  assert (scalars / "kl.csv.dropped").read_text() == "1024,0.2\n"
 
 
 def test_weight_average_means_float_state_and_swaps_back():

@@ -116,11 +116,24 @@ def set_aside_scalars_after(run_dir, frames):
       if not any(is_past):
         continue
       moved += sum(is_past)
-      with open(path + ".dropped", "a") as f:
-        f.writelines(row for row, past in zip(rows, is_past) if past)
-      kept = [row for row, past in zip(rows, is_past) if not past]
+      past = [row for row, is_row_past in zip(rows, is_past) if is_row_past]
+      if not _ends_with(path + ".dropped", past):
+        # not there yet; if it is, an earlier call appended them and then
+        # failed to rewrite the csv file, and this retry finishes its work
+        with open(path + ".dropped", "a") as f:
+          f.writelines(past)
+      kept = [row for row, is_row_past in zip(rows, is_past) if not is_row_past]
       _write_atomically(path, "w", lambda file: file.writelines(kept))
   return moved
+
+
+def _ends_with(path, rows):
+  """Whether the file at `path` exists and its last lines are `rows`."""
+  if not os.path.isfile(path):
+    return False
+  with open(path) as f:
+    lines = [line for line in f if line.strip()]
+  return len(lines) >= len(rows) and lines[len(lines) - len(rows):] == rows
 
 
 def _write_atomically(path, mode, write):
