@@ -128,12 +128,13 @@ def set_aside_scalars_after(run_dir, frames):
 
 
 def _ends_with(path, rows):
-  """Whether the file at `path` exists and its last lines are `rows`."""
+  """Whether the file at `path` exists and its last lines are `rows` (not
+  empty: a shorter file's slice is shorter than `rows`)."""
   if not os.path.isfile(path):
     return False
   with open(path) as f:
     lines = [line for line in f if line.strip()]
-  return len(lines) >= len(rows) and lines[len(lines) - len(rows):] == rows
+  return lines[-len(rows):] == rows
 
 
 def _write_atomically(path, mode, write):
