@@ -274,7 +274,8 @@ def train(config, resume=None, recipe="ppo"):
         **({"curriculum": curriculum.state_dict()} if curriculum else {}),
         **({"rollback": rollback.state_dict()} if rollback else {}),
         **({"actor_average": actor_average.state_dict()}
-           if actor_average is not None else {})})
+           if actor_average is not None else {}),
+        **({"wandb_id": wandb_id} if wandb_id else {})})
 
   def write_averaged_policy(path):
     write_policy(path, {"config": config.to_dict(),
@@ -285,11 +286,16 @@ def train(config, resume=None, recipe="ppo"):
                              "averaged_to_frames": actor_average.last_step})
 
   # --- logging ------------------------------------------------------------------
+  wandb_id = None
   if config.logger == "wandb":
     os.environ.setdefault("WANDB_MODE", "offline")  # no account, no network
+    # A resume logs into the checkpoint's wandb run: offline, its folders
+    # share the id, and `wandb sync` uploads them in order into one run.
     logger = WandbLogger(exp_name=run_name, save_dir=run_dir,
+                         id=state.get("wandb_id") if resume else None,
                          project="agile_rl", offline=os.environ["WANDB_MODE"] == "offline",
                          config=config.to_dict(), resume="allow" if resume else None)
+    wandb_id = logger.experiment.id
   else:
     logger = CSVLogger(exp_name=run_name, log_dir=config.run_dir)
   # Always a csv beside it, for plots without wandb.

@@ -82,6 +82,11 @@ def test_recipe_smoke_and_resume(recipe, tmp_path, sync_run):
   assert frames_logged(run_dir, name) == [512, 1024, 1536, 2048, 2560, 3072]
   resumed = load_checkpoint(checkpoint)
   assert resumed["frames"] == 3072
+  # the resume logged into the checkpoint's wandb run: two offline folders, one id
+  folders = glob.glob(os.path.join(run_dir, name, "wandb", "offline-run-*"))
+  assert len(folders) == 2
+  assert {folder.rsplit("-", 1)[1] for folder in folders} == {state["wandb_id"]}
+  assert resumed["wandb_id"] == state["wandb_id"]
   # the envs' samplers went on from the checkpoint's: each simulation keeps
   # its gate angle, and its random state moved on
   (before,), (after,) = state["start_states"], resumed["start_states"]
