@@ -168,8 +168,10 @@ class PPOConfig:
   Deterministic evaluation does not depend on it. 0.1 on seed 1 (run 27a):
   94.3 % success on the train ranges and 82.5 % on the test ranges against
   28.5 % and 26.0 % (run 22a, the same path until the floor bound at 12.9 M).
-  Off here, as in the thesis's trainer; `ppo_sync_plus` sets 0.1 with
-  `action_std_min_until_level` 2.0 (runs 30b, 31b)."""
+  0.15 on seed 1 (run 62c) passed the levels faster and then lost the
+  traversal at the full ranges (21.5 % train). Off here, as in the thesis's
+  trainer; `ppo_sync_plus` sets 0.1 with `action_std_min_until_level` 2.0
+  (runs 30b, 31b)."""
   action_std_min_until_level: float = 0.0
   """Beyond the thesis: lift the `action_std_min` floor once the start-state
   curriculum's level reaches this (1.0: the train ranges; 2.0: the widening
