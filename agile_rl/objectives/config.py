@@ -210,7 +210,11 @@ class PPOConfig:
   2e-4 to 1.5e-3, its promoted ones with 1e-3 to 7.6e-3 (docs/learning.md,
   session 23); a higher floor keeps the steps of a stalled level from
   shrinking. 1e-3 on seed 0 (run 24b): the train ranges at 15.5 M where the
-  default's path stalled at level 0.8, 58.7 % against 15.6 % (one seed)."""
+  default's path stalled at level 0.8, 58.7 % against 15.6 % (one seed).
+  With today's defaults the rate stays wherever one outlying iteration
+  left it, since the KL barely follows it inside the band; 1e-3 on seed 1
+  (run 63a, whose rate had sat at 6.67e-4): 93.40 % / 87.16 % test
+  against 87.40 % / 75.06 % (60a), one seed."""
   kl_target_final: float = 0.0
   """Beyond the thesis: the KL target [nats] at the end of the budget; from
   kl_decay_start on it falls geometrically from kl_target to this, so that the
