@@ -95,6 +95,8 @@ def make_curriculum(config):
       demote_at=config.curriculum_demote_at,
       patience=int(-(-config.curriculum_patience_frames // config.frames_per_batch)),
       judge_from=config.curriculum_judge_from,
+      min_stay=int(-(-config.curriculum_min_stay_frames // config.frames_per_batch)),
+      min_stay_levels=tuple(config.curriculum_min_stay_levels),
       # the episodes that end in the first 700 steps after a promotion
       # began at the previous level: not counted
       settle=-(-MAX_EPISODE_STEPS // config.horizon), **options)

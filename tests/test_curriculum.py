@@ -484,3 +484,52 @@ def test_restored_training_state_is_the_kept_one_and_stays_kept():
     step()
     step()
   assert moved()  # the updates after a rollback do train
+
+
+def test_min_stay_keeps_the_named_levels_for_their_batches_only():
+  curriculum = StartCurriculum("train", start=0.0, step=0.5, promote_at=0.5,
+                               window=2, min_episodes=10, min_stay=3,
+                               min_stay_levels=(0.5, 0.5))
+  # 90 % success: level 0 is not held and promotes at once; level 0.5 is
+  # held for 3 batches, then promotes on the next full-rate window
+  assert curriculum.update(90, 100) and curriculum.level == 0.5
+  assert [curriculum.update(90, 100) for _ in range(3)] == [False, False, True]
+  assert curriculum.level == 1.0
+  below = StartCurriculum("train", start=0.0, step=0.5, promote_at=0.5,
+                          window=2, min_episodes=10, min_stay=2,
+                          min_stay_levels=(0.0, 1.0))
+  # at 20 % the stay alone does not promote: it only delays success
+  assert not any(below.update(20, 100) for _ in range(5)) and below.level == 0.0
+  state = below.state_dict()  # the stay counts batches that a resume keeps
+  resumed = StartCurriculum("train", start=0.0, step=0.5, promote_at=0.5,
+                            window=2, min_episodes=10, min_stay=2,
+                            min_stay_levels=(0.0, 1.0))
+  resumed.load_state_dict(state)
+  assert resumed.update(90, 100) and resumed.level == 0.5
+  with pytest.raises(ValueError, match=r"min_stay=5; allowed values: at most patience=4"):
+    StartCurriculum(min_stay=5, patience=4)
+  with pytest.raises(ValueError, match=r"curriculum_min_stay_levels=\(1.1, 0.7\)"):
+    StartCurriculum(min_stay=1, min_stay_levels=(1.1, 0.7))
+  from agile_rl.objectives.config import PPOConfig
+  with pytest.raises(ValueError, match=r"curriculum_min_stay_frames=9; allowed "
+                     r"values: \[0, curriculum_patience_frames=8\]"):
+    PPOConfig(curriculum="start_state", curriculum_patience_frames=8,
+              curriculum_min_stay_frames=9)
+  with pytest.raises(ValueError, match="curriculum_min_stay_frames=4 needs a curriculum"):
+    PPOConfig(curriculum="none", curriculum_min_stay_frames=4)
+
+
+def test_min_stay_frames_round_up_to_collected_batches():
+  import os, sys
+  sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "recipes"))
+  from ppo import make_curriculum
+  from agile_rl.objectives.config import PPOConfig
+  config = PPOConfig(curriculum="start_state", num_envs=16, horizon=32,
+                     minibatch_size=128,
+                     curriculum_patience_frames=2000,
+                     curriculum_min_stay_frames=600,
+                     curriculum_min_stay_levels=(0.7, 1.1))
+  curriculum = make_curriculum(config)  # 600 steps of 512-step batches: 2
+  assert (curriculum.min_stay, curriculum.patience) == (2, 4)
+  assert curriculum.min_stay_levels == (0.7, 1.1)
+  assert make_curriculum(PPOConfig(curriculum="start_state")).min_stay == 0

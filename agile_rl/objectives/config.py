@@ -400,6 +400,19 @@ class PPOConfig:
   (rounded up to whole collected batches, joined ones counted one by one
   since session 23; 0: never), so that a plateau below the promotion rate
   does not hold a run at one level to the end of its budget."""
+  curriculum_min_stay_frames: int = 0
+  """Beyond the thesis: env steps for which a level in
+  curriculum_min_stay_levels is kept even when its training success reaches
+  curriculum_promote_at (rounded up to whole collected batches; at most the
+  patience; 0: off). Seed 0 with `--lr-min 1e-3` (run 64a) passed levels
+  0.7-1.0 in 4.2 M steps, on 10-update windows that touched 70 % at
+  medians of 59-69 %, and its averaged actor made 76.74 % where 59a, 20.6 M
+  steps on those levels, made 98.48 %; the four other whole runs of
+  today's defaults spent 23-32 M steps on levels 0.7-1.1
+  (docs/learning.md, session 64). Untested in a run so far."""
+  curriculum_min_stay_levels: typing.Tuple[float, ...] = (0.7, 1.1)
+  """The levels (lowest, highest, both included) that
+  curriculum_min_stay_frames holds."""
   curriculum_rollback_below: float = 0.0
   """Beyond the thesis: when a whole judging window (10 updates) of a level
   succeeds at less than this fraction of the level's best window, the
@@ -553,6 +566,22 @@ class PPOConfig:
       raise ValueError(f"curriculum_patience_frames="
                        f"{self.curriculum_patience_frames!r}; allowed values: "
                        f">= 0 (0: never)")
+    if not 0 <= self.curriculum_min_stay_frames <= (
+        self.curriculum_patience_frames or float("inf")):
+      raise ValueError(f"curriculum_min_stay_frames="
+                       f"{self.curriculum_min_stay_frames!r}; allowed values: "
+                       f"[0, curriculum_patience_frames="
+                       f"{self.curriculum_patience_frames!r}] (0: off; "
+                       f"any >= 0 without a patience)")
+    if self.curriculum_min_stay_frames and self.curriculum == "none":
+      raise ValueError(f"curriculum_min_stay_frames="
+                       f"{self.curriculum_min_stay_frames!r} needs a curriculum; "
+                       "allowed: 0 with curriculum='none'")
+    if (len(self.curriculum_min_stay_levels) != 2
+        or self.curriculum_min_stay_levels[0] > self.curriculum_min_stay_levels[1]):
+      raise ValueError(f"curriculum_min_stay_levels="
+                       f"{tuple(self.curriculum_min_stay_levels)!r}; allowed "
+                       "values: two levels (lowest, highest), lowest <= highest")
     if not 0 <= self.curriculum_rollback_below < 1:
       raise ValueError(f"curriculum_rollback_below={self.curriculum_rollback_below!r}; "
                        "allowed values: [0, 1) (0: never)")

@@ -5,7 +5,8 @@ curricula share one promotion rule (`_SuccessCurriculum`): a level is kept
 until the training episodes that ended over the last `window` updates (at
 least `min_episodes` of them; with `judge_from`, only those that started on
 the level's faster swings) succeed at the rate `promote_at`, or, with a
-`patience`, for at most that many collected batches.
+`patience`, for at most that many collected batches; with a `min_stay`, the
+levels in `min_stay_levels` are kept for at least that many.
 
 - `GateAngleCurriculum`: only the gate's start angle widens; a gate released
   near the bottom barely swings.
@@ -31,7 +32,8 @@ class _SuccessCurriculum:
   """Share of the simulations in which the drone collides with the gate."""
 
   def __init__(self, start, step, promote_at, window, min_episodes, settle,
-               demote_at=0.0, patience=0, judge_from=0.0):
+               demote_at=0.0, patience=0, judge_from=0.0, min_stay=0,
+               min_stay_levels=(0.0, float("inf"))):
     if not 0 <= start <= self.final:
       raise ValueError(f"curriculum_start={start!r}; allowed values: "
                        f"[0, {self.final:.4f}]")
@@ -47,6 +49,17 @@ class _SuccessCurriculum:
                        ">= 0 (collected batches; 0: never)")
     if not 0 <= judge_from < 1:
       raise ValueError(f"curriculum_judge_from={judge_from!r}; allowed values: [0, 1)")
+    if not (isinstance(min_stay, int) and min_stay >= 0):
+      raise ValueError(f"min_stay={min_stay!r}; allowed values: integers "
+                       ">= 0 (collected batches; 0: off)")
+    if patience and min_stay > patience:
+      raise ValueError(f"min_stay={min_stay!r}; allowed values: at most "
+                       f"patience={patience!r} (the patience promotes first)")
+    if len(min_stay_levels) != 2 or not min_stay_levels[0] <= min_stay_levels[1]:
+      raise ValueError(f"curriculum_min_stay_levels={tuple(min_stay_levels)!r}; "
+                       "allowed values: two levels (lowest, highest), lowest <= highest")
+    self.min_stay = min_stay
+    self.min_stay_levels = (float(min_stay_levels[0]), float(min_stay_levels[1]))
     self.level = self.first_level = float(start)
     self.judge_from = float(judge_from)
     self.patience = patience
@@ -126,12 +139,25 @@ class _SuccessCurriculum:
     total, succeeded = sum(self._episodes), sum(self._successes)
     if total < self.min_episodes:
       return False
-    if succeeded >= self.promote_at * total:
+    if succeeded >= self.promote_at * total and self._stayed_long_enough:
       return self._change_level(self.level + self.step)
     if (succeeded < self.demote_at * total and self.level > self.first_level
         and len(self._episodes) == self.window):  # a whole window to demote
       return self._change_level(self.level - self.step)
     return False
+
+  @property
+  def _stayed_long_enough(self):
+    """Whether the level may promote by success: always, unless it is one of
+    `min_stay_levels` and has been kept for fewer than `min_stay` batches.
+    Why: a run that passed levels 0.7-1.0 in 4.2 M steps on 10-update
+    windows that touched the rate (64a) never learned the traversal at the
+    wider ranges; the runs that ended well spent 23-32 M steps on levels
+    0.7-1.1 (docs/learning.md, session 64)."""
+    low, high = self.min_stay_levels
+    if not self.min_stay or not low - 1e-9 <= self.level <= high + 1e-9:
+      return True
+    return self._batches_at_level >= self.min_stay
 
   def restart_window(self):
     """Forgets the window's episodes and skips the next `settle` batches:
@@ -186,18 +212,22 @@ class GateAngleCurriculum(_SuccessCurriculum):
       success rate (counted from the promotion, settling included); 0: never.
     judge_from: the episodes that judge the level (`judges`): those whose
       |theta0| is at least this fraction of the level's bound; 0: all.
+    min_stay: collected batches for which a level in `min_stay_levels`
+      (lowest, highest; in the level's units, both included) is kept even
+      when its success rate reaches `promote_at`; 0: off.
   """
 
   def __init__(self, ranges="train", start=0.1, step=0.15, promote_at=0.8,
                window=10, min_episodes=200, settle=0, demote_at=0.0,
-               patience=0, judge_from=0.0):
+               patience=0, judge_from=0.0, min_stay=0,
+               min_stay_levels=(0.0, float("inf"))):
     self.base = start_ranges(ranges)
     self.final = float(self.base.gate_angle[1])
     if start == 0:
       raise ValueError(f"curriculum_start={start!r}; allowed values: "
                        f"(0, {self.final:.4f}]")
     super().__init__(start, step, promote_at, window, min_episodes, settle,
-                     demote_at, patience, judge_from)
+                     demote_at, patience, judge_from, min_stay, min_stay_levels)
 
   @property
   def gate_angle_bound(self):
@@ -224,7 +254,7 @@ class StartCurriculum(_SuccessCurriculum):
     ranges: the preset ("train", "test" or a `StartRanges`) of level 1.
     start, step: first level and its increment (fractions of the preset).
     promote_at, window, min_episodes, settle, demote_at, patience,
-      judge_from: as `GateAngleCurriculum`.
+      judge_from, min_stay, min_stay_levels: as `GateAngleCurriculum`.
     ghost_gate: at the first level the gate does not collide with the drone
       (`BatchedGateEnv.set_gate_collisions`): the straight flight through the
       ring is learned before a wobbly policy can learn that the ring's
@@ -246,7 +276,7 @@ class StartCurriculum(_SuccessCurriculum):
   def __init__(self, ranges="train", start=0.0, step=0.1, promote_at=0.6,
                window=10, min_episodes=200, settle=0, ghost_gate=False,
                ghost_widening=False, demote_at=0.0, patience=0, judge_from=0.0,
-               widen_to=None):
+               widen_to=None, min_stay=0, min_stay_levels=(0.0, float("inf"))):
     if ghost_gate and ghost_widening:
       raise ValueError("curriculum_ghost_gate and curriculum_ghost_widening "
                        "exclude each other; allowed: one of them")
@@ -260,7 +290,7 @@ class StartCurriculum(_SuccessCurriculum):
     self.ghost_widening = bool(ghost_widening)
     self.final = 2.0 if self.ghost_widening or self.widen_to is not None else 1.0
     super().__init__(start, step, promote_at, window, min_episodes, settle,
-                     demote_at, patience, judge_from)
+                     demote_at, patience, judge_from, min_stay, min_stay_levels)
 
   @property
   def _second_phase(self):
