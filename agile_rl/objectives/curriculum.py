@@ -152,8 +152,8 @@ class _SuccessCurriculum:
     `min_stay_levels` and has been kept for fewer than `min_stay` batches.
     Why: a run that passed levels 0.7-1.0 in 4.2 M steps on 10-update
     windows that touched the rate (64a) never learned the traversal at the
-    wider ranges; the runs that ended well spent 23-32 M steps on levels
-    0.7-1.1 (docs/learning.md, session 64)."""
+    wider ranges; the four other whole runs of today's defaults spent
+    23-32 M steps on levels 0.7-1.1 (docs/learning.md, session 64)."""
     low, high = self.min_stay_levels
     if not self.min_stay or not low - 1e-9 <= self.level <= high + 1e-9:
       return True
