@@ -518,18 +518,3 @@ def test_min_stay_keeps_the_named_levels_for_their_batches_only():
   with pytest.raises(ValueError, match="curriculum_min_stay_frames=4 needs a curriculum"):
     PPOConfig(curriculum="none", curriculum_min_stay_frames=4)
 
-
-def test_min_stay_frames_round_up_to_collected_batches():
-  import os, sys
-  sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "recipes"))
-  from ppo import make_curriculum
-  from agile_rl.objectives.config import PPOConfig
-  config = PPOConfig(curriculum="start_state", num_envs=16, horizon=32,
-                     minibatch_size=128,
-                     curriculum_patience_frames=2000,
-                     curriculum_min_stay_frames=600,
-                     curriculum_min_stay_levels=(0.7, 1.1))
-  curriculum = make_curriculum(config)  # 600 steps of 512-step batches: 2
-  assert (curriculum.min_stay, curriculum.patience) == (2, 4)
-  assert curriculum.min_stay_levels == (0.7, 1.1)
-  assert make_curriculum(PPOConfig(curriculum="start_state")).min_stay == 0

@@ -1407,3 +1407,17 @@ def test_outcome_advantages_of_a_trained_checkpoint_at_the_still_gate():
   assert "level" not in result.stdout  # refused before any episode
   result = outcome_advantages("--level", "0", "--checkpoints", checkpoint)
   assert result.returncode != 0 and "--level 0; allowed values: (0, 2]" in result.stderr
+
+
+def test_min_stay_frames_round_up_to_collected_batches():
+  sys.path.insert(0, RECIPES)
+  from ppo import make_curriculum
+  config = PPOConfig(curriculum="start_state", num_envs=16, horizon=32,
+                     minibatch_size=128,
+                     curriculum_patience_frames=2000,
+                     curriculum_min_stay_frames=600,
+                     curriculum_min_stay_levels=(0.7, 1.1))
+  curriculum = make_curriculum(config)  # 600 steps of 512-step batches: 2
+  assert (curriculum.min_stay, curriculum.patience) == (2, 4)
+  assert curriculum.min_stay_levels == (0.7, 1.1)
+  assert make_curriculum(PPOConfig(curriculum="start_state")).min_stay == 0

@@ -412,7 +412,9 @@ class PPOConfig:
   (docs/learning.md, session 64). Untested in a run so far."""
   curriculum_min_stay_levels: typing.Tuple[float, ...] = (0.7, 1.1)
   """The levels (lowest, highest, both included) that
-  curriculum_min_stay_frames holds."""
+  curriculum_min_stay_frames holds, in the curriculum's level units
+  ("start_state": fractions of the preset's ranges, 1-2 the widening to
+  the test ranges; "gate_angle": the start-angle bound in rad)."""
   curriculum_rollback_below: float = 0.0
   """Beyond the thesis: when a whole judging window (10 updates) of a level
   succeeds at less than this fraction of the level's best window, the
