@@ -517,4 +517,3 @@ def test_min_stay_keeps_the_named_levels_for_their_batches_only():
               curriculum_min_stay_frames=9)
   with pytest.raises(ValueError, match="curriculum_min_stay_frames=4 needs a curriculum"):
     PPOConfig(curriculum="none", curriculum_min_stay_frames=4)
-

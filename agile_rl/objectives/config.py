@@ -409,7 +409,8 @@ class PPOConfig:
   medians of 59-69 %, and its averaged actor made 76.74 % where 59a, 20.6 M
   steps on those levels, made 98.48 %; the four other whole runs of
   today's defaults spent 23-32 M steps on levels 0.7-1.1
-  (docs/learning.md, session 64). Untested in a run so far."""
+  (docs/learning.md, session 64). With 4 M steps on 64a's configuration
+  (run 65a): 97.98 % / 95.16 % test, one seed so far, so it stays off."""
   curriculum_min_stay_levels: typing.Tuple[float, ...] = (0.7, 1.1)
   """The levels (lowest, highest, both included) that
   curriculum_min_stay_frames holds, in the curriculum's level units

@@ -155,6 +155,7 @@ class _SuccessCurriculum:
     wider ranges; the four other whole runs of today's defaults spent
     23-32 M steps on levels 0.7-1.1 (docs/learning.md, session 64)."""
     low, high = self.min_stay_levels
+    # levels are sums of float steps (0.1 * 7 != 0.7): compare with a margin
     if not self.min_stay or not low - 1e-9 <= self.level <= high + 1e-9:
       return True
     return self._batches_at_level >= self.min_stay
