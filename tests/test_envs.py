@@ -245,6 +245,33 @@ def test_resumed_clocks_reach_parallel_workers():
     env.close()
 
 
+def test_staggered_clocks_spread_a_resumed_runs_episode_ends():
+  """A resume with another seed cannot take the saved clocks: stagger_clocks
+  starts each simulation's clock at its own random step from the next full
+  reset on, so the first episodes are truncated at spread-out times instead
+  of all at 700 steps; through the ParallelEnv each worker draws its own."""
+  env = BatchedGateEnv(8, seed=3, training=True)
+  env.stagger_clocks()
+  env.reset()
+  clocks = env.step_count.tolist()
+  assert all(0 <= c < 700 for c in clocks) and len(set(clocks)) > 4
+  hover = TensorDict({"action": torch.full((8, 4), HOVER_ROTOR_THRUST,
+                                           dtype=torch.float64)}, [8])
+  truncated_at = {}
+  for step in range(1, 701):
+    out = env.step(hover.clone())["next"]
+    for i in np.flatnonzero(out["truncated"].reshape(-1).numpy()):
+      truncated_at.setdefault(int(i), step)
+  assert truncated_at == {i: 700 - c for i, c in enumerate(clocks)}
+  env.close()
+  parallel = make_base_env(8, 2, seed=3, training=True)
+  parallel.stagger_clocks()
+  parallel.reset()
+  workers = [list(c) for c in parallel.step_count()]
+  assert all(0 <= c < 700 for w in workers for c in w) and workers[0] != workers[1]
+  parallel.close()
+
+
 def test_composer_two_stage_scheme():
   env = make_composer_env(seed=2, training=True)
   angles = [env.reset().observation["gate/angle"][0] for _ in range(3)]

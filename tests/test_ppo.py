@@ -96,6 +96,22 @@ def test_recipe_smoke_and_resume(recipe, tmp_path, sync_run):
               and torch.equal(after["keys"], before["keys"]))
 
 
+def test_a_resume_with_another_seed_staggers_the_episode_clocks(tmp_path, sync_run):
+  """Another seed cannot take the saved start-state samplers nor their clocks;
+  the resumed run's clocks then start at random steps, not all at 0, so its
+  episodes do not end together 700 steps later for the rest of the run."""
+  checkpoint = os.path.join(sync_run, "ppo_sync_s0", "checkpoint.pt")
+  result = run_recipe("ppo_sync", tmp_path, "--total-frames", "2560",
+                      "--resume", checkpoint, "--seed", "5")
+  assert result.returncode == 0, result.stderr[-3000:]
+  assert "episode clocks staggered" in result.stdout + result.stderr
+  (saved,) = load_checkpoint(os.path.join(tmp_path, "ppo_sync_s5",
+                                          "checkpoint.pt"))["start_states"]
+  clocks = saved["clocks"].tolist()  # 16 steps after the resume
+  assert saved["clocks_staggered"].all() and max(clocks) > 100
+  assert len(set(clocks)) > 8, clocks
+
+
 def test_sync_plus_recipe_runs_its_curriculum(tmp_path):
   """ppo_sync_plus's real path: reward sync_through_held with the fast rate loop,
   the start curriculum at its first level with the ghost gate (r_target

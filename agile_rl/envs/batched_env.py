@@ -238,6 +238,18 @@ class BatchedGateEnv(EnvBase):
       self._resumed_clocks = (state["clocks"].numpy().copy(),
                               state["clocks_staggered"].numpy().copy())
 
+  def stagger_clocks(self):
+    """Starts every simulation's 700-step clock, at the next full reset, at a
+    random step in [0, 700), as if each had been staggered: for a resumed run
+    whose saved clocks are not this env's (another seed). Without it every
+    episode begins at once, those that succeed are truncated together for
+    the rest of the run, and each batch holds one phase of every episode
+    (runs 65d, 66c: evaluations 100 -> 69 % and 99.6 -> 38 %)."""
+    self._resumed_clocks = (
+        self._clock_random.integers(0, termination.MAX_EPISODE_STEPS,
+                                    self.num_envs),
+        np.ones(self.num_envs, dtype=bool))
+
   def set_ranges(self, ranges, narrow_ranges=None, narrow_share=0.0):
     """Draws later episodes from `ranges` ("train", "test" or a `StartRanges`).
     In the two-stage training scheme every simulation forgets its kept gate
