@@ -101,13 +101,13 @@ def test_a_resume_with_another_seed_staggers_the_episode_clocks(tmp_path, sync_r
   the resumed run's clocks then start at random steps, not all at 0, so its
   episodes do not end together 700 steps later for the rest of the run."""
   checkpoint = os.path.join(sync_run, "ppo_sync_s0", "checkpoint.pt")
-  result = run_recipe("ppo_sync", tmp_path, "--total-frames", "2560",
+  result = run_recipe("ppo_sync", tmp_path, "--total-frames", "4096",
                       "--resume", checkpoint, "--seed", "5")
   assert result.returncode == 0, result.stderr[-3000:]
   assert "episode clocks staggered" in result.stdout + result.stderr
   (saved,) = load_checkpoint(os.path.join(tmp_path, "ppo_sync_s5",
                                           "checkpoint.pt"))["start_states"]
-  clocks = saved["clocks"].tolist()  # 16 steps after the resume
+  clocks = saved["clocks"].tolist()  # a few iterations after the resume
   assert saved["clocks_staggered"].all() and max(clocks) > 100
   assert len(set(clocks)) > 8, clocks
 
