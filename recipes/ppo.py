@@ -259,15 +259,13 @@ def train(config, resume=None, recipe="ppo"):
     if "start_states" in state:
       try:
         load_start_state_dicts(env.base_env, state["start_states"])
-        if curriculum is not None:  # the first episodes end on the old clocks
-          curriculum.restart_window()
       except ValueError as error:  # resumed with other num_envs/num_workers/seed
         # random clocks, not all at 0: else the episodes end in waves (66c)
         env.base_env.stagger_clocks()
-        if curriculum is not None:
-          curriculum.restart_window()
         tqdm.tqdm.write(f"start states drawn afresh, episode clocks "
                         f"staggered: {error}")
+      if curriculum is not None:  # the first episodes are cut short either way
+        curriculum.restart_window()
     torch.set_rng_state(state["torch_rng"])
 
   def checkpoint(path):

@@ -192,9 +192,15 @@ def test_saved_start_state_samplers_continue_the_run(num_workers):
   assert not torch.equal(afresh["drone", "position"], expected["drone", "position"])
   # another seed's samplers are refused, and the env is left as it was
   other = make_base_env(16, num_workers, seed=4, training=True)
-  with pytest.raises(ValueError, match="num_envs, num_workers or seed"):
+  with pytest.raises(ValueError, match="simulation seeds are not this env's: "
+                     "saved with another seed or num_envs"):
     load_start_state_dicts(other, saved)
-  for env in (run, fresh, resumed, other):
+  # and another number of processes is named as such
+  processes = make_base_env(16, 3 - num_workers, seed=3, training=True)
+  with pytest.raises(ValueError, match=f"from {num_workers} processes, this "
+                     f"env has {3 - num_workers}: saved with another num_workers"):
+    load_start_state_dicts(processes, saved)
+  for env in (run, fresh, resumed, other, processes):
     env.close()
 
 

@@ -64,10 +64,12 @@ def load_start_state_dicts(base_env, states):
   the saved samplers are not this env's."""
   own = start_state_dicts(base_env)
   saved = {tuple(s["simulation_seeds"].tolist()) for s in states}
-  if len(states) != len(own) or any(
-      tuple(s["simulation_seeds"].tolist()) not in saved for s in own):
+  if len(states) != len(own):
     raise ValueError(
-        f"the saved start-state samplers ({len(states)} processes) are not "
-        f"this env's ({len(own)} processes): saved with another num_envs, "
-        "num_workers or seed")
+        f"the saved start-state samplers are from {len(states)} processes, "
+        f"this env has {len(own)}: saved with another num_workers")
+  if any(tuple(s["simulation_seeds"].tolist()) not in saved for s in own):
+    raise ValueError(
+        "the saved start-state samplers' simulation seeds are not this env's: "
+        "saved with another seed or num_envs")
   base_env.load_start_state_dict(list(states))
