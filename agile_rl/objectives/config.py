@@ -411,8 +411,10 @@ class PPOConfig:
   today's defaults spent 23-32 M steps on levels 0.7-1.1
   (docs/learning.md, session 64). With 4 M steps on 64a's configuration
   (run 65a): 97.98 % / 95.16 % test; on today's defaults, seed 1 (run
-  66a): 95.84 % / 77.14 % test against 87.40 % / 75.06 %. Seed 2 not
-  run yet, so it stays off."""
+  66a): 95.84 % / 77.14 % test against 87.40 % / 75.06 %; seed 2 (run
+  67a): 23.72 % / 21.34 % test against 57a's 99.78 % / 91.40 %, its
+  policy settled on flying beside the ring while level 0.8 was held. So
+  it stays off."""
   curriculum_min_stay_levels: typing.Tuple[float, ...] = (0.7, 1.1)
   """The levels (lowest, highest, both included) that
   curriculum_min_stay_frames holds, in the curriculum's level units
