@@ -63,11 +63,11 @@ def load_start_state_dicts(base_env, states):
   num_envs, num_workers and seed; ValueError (before any worker changes) if
   the saved samplers are not this env's."""
   own = start_state_dicts(base_env)
-  saved = {tuple(s["simulation_seeds"].tolist()) for s in states}
   if len(states) != len(own):
     raise ValueError(
         f"the saved start-state samplers are from {len(states)} processes, "
         f"this env has {len(own)}: saved with another num_workers")
+  saved = {tuple(s["simulation_seeds"].tolist()) for s in states}
   if any(tuple(s["simulation_seeds"].tolist()) not in saved for s in own):
     raise ValueError(
         "the saved start-state samplers' simulation seeds are not this env's: "
