@@ -216,7 +216,9 @@ class PPOConfig:
   (run 63a, whose rate had sat at 6.67e-4): 93.40 % / 87.16 % test
   against 87.40 % / 75.06 % (60a); on seed 0 (64a, at nearly 59a's
   rate) 76.74 % / 75.06 % against 98.48 % / 92.78 %: a changed path, not a
-  better rate, so it stays off."""
+  better rate, so it stays off. From seed 3's test ranges on (run 68b,
+  whose rate had sat at 6.67e-4): 61.78 % / 48.34 % against 66.62 % /
+  53.68 % (68a)."""
   kl_target_final: float = 0.0
   """Beyond the thesis: the KL target [nats] at the end of the budget; from
   kl_decay_start on it falls geometrically from kl_target to this, so that the
